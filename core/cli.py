@@ -1,0 +1,160 @@
+"""Headless subcommands of ``main.py``: sample, train, actions.
+
+Every command reports bad input as one line on stderr and exit status 2, and writes
+nothing partial (files are written atomically).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from core.checkpoint import CheckpointError
+from core.motion import MotionFileError
+from core.prior import LengthScaleSpectrum
+
+USAGE_ERROR = 2
+
+
+class UsageError(Exception):
+    """Bad input from the user: printed as one line, exit status 2."""
+
+
+def add_subcommands(sub: argparse._SubParsersAction) -> None:
+    s = sub.add_parser("sample", help="generate one clip to the project's .npz motion file")
+    s.add_argument("--checkpoint", default="default", help="'default' or a model .safetensors")
+    s.add_argument("--action", required=True, help="action name (see 'actions')")
+    s.add_argument("--persons", type=int, default=None, help="number of persons (default 1)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--length-scales", type=float, nargs=3, metavar=("MIN", "MAX", "MULT"))
+    s.add_argument("--frames", type=int, default=None)
+    s.add_argument("--out", required=True, help="output .npz")
+    s.set_defaults(func=cmd_sample)
+
+    t = sub.add_parser("train", help="train ActFormer (GAN) on a dataset")
+    t.add_argument("--data", default="synthetic", help="'synthetic' or a prepared dataset")
+    t.add_argument("--persons", type=int, default=1)
+    t.add_argument("--out", required=True, help="run folder (checkpoints, metrics.jsonl)")
+    t.add_argument("--resume", action="store_true", help="continue from the run folder")
+    t.add_argument("--iterations", type=int, default=None)
+    t.add_argument("--batch-size", type=int, default=64)
+    t.add_argument("--loss", choices=("hinge", "wgan-gp"), default="hinge")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--checkpoint-every", type=int, default=500)
+    t.add_argument("--log-every", type=int, default=10)
+    t.add_argument("--sqrt-class-sampling", action="store_true")
+    t.add_argument("--no-person-permutation", action="store_true")
+    t.add_argument("--bf16", action="store_true", help="bfloat16 autocast")
+    t.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:1 ...")
+    t.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    t.set_defaults(func=cmd_train)
+
+    a = sub.add_parser("actions", help="list the actions a checkpoint knows")
+    a.add_argument("--checkpoint", default="default")
+    a.add_argument("--persons", type=int, default=1, help="which default model (with 'default')")
+    a.set_defaults(func=cmd_actions)
+
+
+def run_subcommand(args: argparse.Namespace) -> int:
+    try:
+        return args.func(args)
+    except (UsageError, CheckpointError, MotionFileError, ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return USAGE_ERROR
+
+
+def load_sampler(checkpoint: str, persons: int | None):
+    from core.sampling import MotionSampler
+
+    if checkpoint == "default":
+        return MotionSampler.load_default(persons or 1)
+    return MotionSampler.load(checkpoint)
+
+
+def _check_writable(path: Path) -> None:
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise UsageError(f"{path}: output folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise UsageError(f"{path}: output folder {folder} is not writable")
+
+
+def cmd_sample(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise UsageError(f"{out}: output must be a .npz file")
+    _check_writable(out)
+    spectrum = LengthScaleSpectrum(*args.length_scales) if args.length_scales else None
+    sampler = load_sampler(args.checkpoint, args.persons)
+    motion = sampler.sample(args.action, args.seed, spectrum, args.frames, args.persons)
+    motion.save_npz(out)
+    print(f"wrote {out}: {motion.num_persons} person(s), {motion.num_frames} frames, "
+          f"action {motion.action}, seed {motion.seed}")  # fmt: skip
+    return 0
+
+
+def cmd_actions(args: argparse.Namespace) -> int:
+    sampler = load_sampler(args.checkpoint, args.persons)
+    for i, name in enumerate(sampler.class_names):
+        print(f"{i}\t{name}")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    import torch
+    import torch.distributed as dist
+    from tqdm import tqdm
+
+    from core.data.dataset import load_dataset
+    from core.training import TRAINING_STATE, Trainer, TrainingConfig
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    out = Path(args.out)
+    state = out / TRAINING_STATE
+    if args.resume and not state.exists():
+        raise UsageError(f"--resume: {state} not found")
+    if not args.resume and state.exists():
+        raise UsageError(f"{out} already holds a run; pass --resume to continue it")
+    distributed = int(os.environ.get("WORLD_SIZE", "1")) > 1
+    if distributed:
+        backend = "nccl" if torch.cuda.is_available() and args.device != "cpu" else "gloo"
+        dist.init_process_group(backend)
+        if backend == "nccl":
+            torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", "0")))
+    try:
+        dataset = load_dataset(args.data, args.persons, seed=0)
+        config = TrainingConfig(
+            iterations=args.iterations if args.iterations is not None else 20000,
+            batch_size=args.batch_size,
+            loss=args.loss,
+            seed=args.seed,
+            checkpoint_every=args.checkpoint_every,
+            log_every=args.log_every,
+            sqrt_class_sampling=args.sqrt_class_sampling,
+            permute_persons=not args.no_person_permutation,
+            bf16=args.bf16,
+            device=args.device,
+        )
+        trainer = Trainer(dataset, out, config)
+        if args.resume:
+            trainer.resume()
+        show = trainer.rank == 0
+        bar = tqdm(total=config.iterations, initial=trainer.iteration, disable=not show,
+                   unit="it", dynamic_ncols=True)  # fmt: skip
+        last = trainer.iteration
+        for event in trainer.steps():
+            bar.update(event.iteration - last)
+            last = event.iteration
+            bar.set_postfix(d=f"{event.d_loss:.3f}", g=f"{event.g_loss:.3f}",
+                            real=f"{event.d_real:.2f}", fake=f"{event.d_fake:.2f}")  # fmt: skip
+        bar.update(trainer.iteration - last)
+        bar.close()
+        if show:
+            print(f"trained to iteration {trainer.iteration}; model in {out / 'model.safetensors'}")
+    finally:
+        if distributed:
+            dist.destroy_process_group()
+    return 0

@@ -1,0 +1,1 @@
+"""Datasets: sources that turn files (or procedures) into labelled `Motion` clips."""

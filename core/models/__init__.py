@@ -1,0 +1,1 @@
+"""Networks: the ActFormer generator, the graph discriminator (and, later, recognisers)."""

@@ -1,0 +1,141 @@
+"""Graph discriminator: a coarsening GCN over the skeleton with projection conditioning.
+
+Paper §3.3 and Table 6; layer shapes from the reference-implementation facts. Persons are
+concatenated on the channel axis together with a motion-difference copy. Each layer runs a
+temporal convolution per (partition, input joint) and mixes joints with the normalised
+partition adjacencies, pooling onto a coarser graph where the pyramid says so
+(NTU-25: 25 → 11 → 5). The temporal convolutions are computed as one batched matmul over
+joints (grouped convolutions are slow on CPU).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+from torch.nn.utils.parametrizations import spectral_norm
+
+from core.skeleton import adjacency_from_edges, coarsening_pyramid, hop_partitions
+
+
+@dataclass
+class DiscriminatorConfig:
+    """``edges`` is the vertex graph of the representation (root/translation included)."""
+
+    num_classes: int
+    vertices: int
+    edges: list[tuple[int, int]] = field(default_factory=list)
+    channels: int = 3
+    persons: int = 1
+    widths: tuple[int, ...] = (32, 64, 128, 256, 512)
+    use_spectral_norm: bool = True
+
+    def __post_init__(self) -> None:
+        self.edges = [tuple(int(v) for v in e) for e in self.edges]
+        self.widths = tuple(self.widths)
+        if len(self.widths) != 5:
+            raise ValueError(f"discriminator needs 5 layer widths, got {self.widths}")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["edges"] = [list(e) for e in self.edges]
+        d["widths"] = list(self.widths)
+        return d
+
+
+def _maybe_sn(module: nn.Module, enabled: bool) -> nn.Module:
+    return spectral_norm(module) if enabled else module
+
+
+class _Weight(nn.Module):
+    """Holds a matrix parameter so spectral norm can wrap it like a layer's weight."""
+
+    def __init__(self, rows: int, cols: int) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(torch.empty(rows, cols))
+        nn.init.kaiming_uniform_(self.weight, a=0.2)
+
+
+class GraphTemporalConv(nn.Module):
+    """Per-joint temporal convolution, mixed (and optionally pooled) over the graph.
+
+    Input and output layout: ``(V, N, T, C)`` (joints first, channels last).
+
+    Args:
+        mixing: ``(K, V_out, V_in)``; ``pooling @ partition_k`` for coarsening layers.
+    """
+
+    def __init__(
+        self, n_in: int, n_out: int, mixing: np.ndarray, kernel: int, stride: int, sn: bool
+    ) -> None:
+        super().__init__()
+        k, v_out, v_in = mixing.shape
+        self.kernel, self.stride, self.padding = kernel, stride, (kernel - 1) // 2
+        self.n_out, self.partitions = n_out, k
+        self.register_buffer("mixing", torch.from_numpy(mixing).float())
+        # one (n_in·kernel → n_out) filter per partition and input joint
+        self.filters = _maybe_sn(_Weight(v_in * k * n_out, n_in * kernel), sn)
+        self.bias = nn.Parameter(torch.zeros(n_out))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        v, n, _, c = x.shape
+        x = F.pad(x, (0, 0, self.padding, self.padding))
+        windows = x.unfold(2, self.kernel, self.stride)  # (V, N, T', C, kernel)
+        t_out = windows.shape[2]
+        windows = windows.reshape(v, n * t_out, c * self.kernel)
+        w = self.filters.weight.view(v, self.partitions * self.n_out, c * self.kernel)
+        y = torch.bmm(windows, w.transpose(1, 2))  # (V_in, N·T', K·C_out)
+        y = y.view(v, n * t_out, self.partitions, self.n_out)
+        out = torch.einsum("kwv,vnkc->wnc", self.mixing, y) + self.bias
+        return out.view(-1, n, t_out, self.n_out)
+
+
+class GraphDiscriminator(nn.Module):
+    """``forward(x, labels) -> (N,)`` scores; ``x`` is ``(N, persons, T, vertices, channels)``."""
+
+    def __init__(self, cfg: DiscriminatorConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        sn = cfg.use_spectral_norm
+        adjacency = adjacency_from_edges(cfg.vertices, cfg.edges)
+        pyramid = coarsening_pyramid(adjacency)
+        if len(pyramid) < 2:
+            raise ValueError(f"graph with {cfg.vertices} vertices is too small to coarsen twice")
+        fine, mid = pyramid[0], pyramid[1]
+        part_fine = hop_partitions(adjacency)
+        part_mid = hop_partitions(fine.adjacency)
+        part_coarse = hop_partitions(mid.adjacency)
+        w = cfg.widths
+        n_in = 2 * cfg.persons * cfg.channels
+        self.layers = nn.ModuleList(
+            [
+                GraphTemporalConv(n_in, w[0], part_fine, kernel=5, stride=1, sn=sn),
+                GraphTemporalConv(w[0], w[1], fine.pooling @ part_fine, 4, 2, sn),
+                GraphTemporalConv(w[1], w[2], mid.pooling @ part_mid, 4, 2, sn),
+                GraphTemporalConv(w[2], w[3], part_coarse, 4, 2, sn),
+            ]
+        )
+        self.coarse_vertices = part_coarse.shape[-1]
+        # a plain convolution spanning all coarse vertices, temporal kernel 4, stride 2
+        self.final = _maybe_sn(nn.Conv2d(w[3], w[4], (self.coarse_vertices, 4), (1, 2), (0, 1)), sn)
+        self.score = _maybe_sn(nn.Linear(w[4], 1), sn)
+        self.class_embedding = _maybe_sn(nn.Embedding(cfg.num_classes, w[4]), sn)
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """``(N, P, T, V, C)`` → pooled ``(N, widths[-1])`` features."""
+        n, p, t, v, c = x.shape
+        diff = torch.cat([torch.zeros_like(x[:, :, :1]), x[:, :, 1:] - x[:, :, :-1]], dim=2)
+        h = torch.cat([x, diff], dim=-1)  # (N, P, T, V, 2C)
+        h = h.permute(3, 0, 2, 1, 4).reshape(v, n, t, p * 2 * c)
+        for layer in self.layers:
+            h = F.leaky_relu(layer(h), 0.2)
+        h = h.permute(1, 3, 0, 2)  # (N, C, V, T)
+        h = F.leaky_relu(self.final(h), 0.2)
+        return h.sum(dim=(2, 3))
+
+    def forward(self, x: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        h = self.features(x)
+        return self.score(h).squeeze(-1) + (self.class_embedding(labels) * h).sum(-1)

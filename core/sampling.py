@@ -1,0 +1,159 @@
+"""Sampling from a trained generator: action name + seed (+ length-scales) → `Motion`.
+
+`MotionSampler` wraps a generator with the metadata needed to turn its output back into
+joint positions. The same seed, length-scales and model give the same motion bit for bit:
+each sample's latent comes from its own ``torch.Generator`` seeded with the sample's seed.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from core.checkpoint import CheckpointError, load_model_files
+from core.models.generator import ActFormerGenerator, GeneratorConfig
+from core.motion import Motion
+from core.prior import GaussianProcessPrior, LengthScaleSpectrum
+from core.representations import limbs_to_joints
+from core.skeleton import BUILTIN_SKELETONS, Skeleton
+
+RESOURCES = Path(__file__).resolve().parent.parent / "resources"
+DEFAULT_MODELS = {p: RESOURCES / f"actformer_synthetic_{p}p.safetensors" for p in (1, 2, 3, 4, 5)}
+
+
+class SamplingError(ValueError):
+    """A request the model cannot serve (unknown action, person count, length-scales...)."""
+
+
+def default_model_path(persons: int) -> Path:
+    available = [p for p, path in DEFAULT_MODELS.items() if path.exists()]
+    if persons not in available:
+        raise SamplingError(
+            f"no default model for {persons} person(s); default models exist for "
+            f"{', '.join(map(str, available)) or 'none'}"
+        )
+    return DEFAULT_MODELS[persons]
+
+
+def available_default_persons() -> list[int]:
+    return [p for p, path in DEFAULT_MODELS.items() if path.exists()]
+
+
+class MotionSampler:
+    """A loaded generator plus what is needed to produce `Motion` clips from it."""
+
+    def __init__(self, generator: ActFormerGenerator, info: dict, source: str = "") -> None:
+        self.generator = generator.eval()
+        self.info = info
+        self.source = source
+        self.class_names: tuple[str, ...] = tuple(info["class_names"])
+        skeleton = Skeleton.from_dict(info["skeleton"])
+        self.skeleton = BUILTIN_SKELETONS.get(skeleton.name, skeleton)
+        if self.skeleton.parents != skeleton.parents:
+            self.skeleton = skeleton
+        self.fps = float(info["fps"])
+        self.bone_lengths = torch.tensor(info["bone_lengths"], dtype=torch.float32)
+
+    @property
+    def config(self) -> GeneratorConfig:
+        return self.generator.cfg
+
+    @property
+    def persons(self) -> int:
+        return self.config.persons
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> MotionSampler:
+        tensors, info = load_model_files(path)
+        try:
+            config = GeneratorConfig(**info["generator"])
+            generator = ActFormerGenerator(config)
+            generator.load_state_dict(tensors)
+            for key in ("class_names", "skeleton", "fps", "bone_lengths"):
+                info[key]  # noqa: B018 - presence check
+        except (KeyError, TypeError, RuntimeError, ValueError) as exc:
+            raise CheckpointError(f"{path}: model does not match its description ({exc})") from None
+        return cls(generator, info, source=str(path))
+
+    @classmethod
+    def load_default(cls, persons: int = 1) -> MotionSampler:
+        return cls.load(default_model_path(persons))
+
+    def action_index(self, action: str | int) -> int:
+        if isinstance(action, int) or (isinstance(action, str) and action.isdigit()):
+            index = int(action)
+            if 0 <= index < len(self.class_names):
+                return index
+        elif action in self.class_names:
+            return self.class_names.index(action)
+        raise SamplingError(
+            f"unknown action {action!r}; this model knows: {', '.join(self.class_names)}"
+        )
+
+    def check_persons(self, persons: int | None) -> None:
+        if persons is not None and persons != self.persons:
+            raise SamplingError(
+                f"this model generates {self.persons} person(s), not {persons}; "
+                f"choose a model trained for {persons}"
+            )
+
+    def prior(self, length_scales=None, frames: int | None = None) -> GaussianProcessPrior:
+        try:
+            return GaussianProcessPrior(
+                frames or self.config.frames, self.config.latent_channels, length_scales
+            )
+        except ValueError as exc:
+            raise SamplingError(f"invalid length-scales: {exc}") from None
+
+    def latents(
+        self, seeds: list[int], length_scales=None, frames: int | None = None
+    ) -> torch.Tensor:
+        """``(n, T, C0)`` (or ``(n, P, T, C0)`` with unshared latents), one draw per seed."""
+        prior = self.prior(length_scales, frames)
+        per_sample = 1 if self.config.shared_latent else self.persons
+        draws = [prior.sample(per_sample, torch.Generator().manual_seed(int(s))) for s in seeds]
+        z = torch.stack(draws)  # (n, per_sample, T, C0)
+        return z[:, 0] if self.config.shared_latent else z
+
+    @torch.no_grad()
+    def decode(self, z: torch.Tensor, labels: torch.Tensor) -> np.ndarray:
+        """Generator output → joints ``(n, P, T, J, 3)`` float32, feet on the ground."""
+        out = self.generator(z, labels)
+        joints = limbs_to_joints(out, self.bone_lengths, self.skeleton)
+        joints[..., 1] -= joints[..., 1].amin(dim=(1, 2, 3), keepdim=True)
+        return joints.numpy().astype(np.float32)
+
+    def sample(
+        self,
+        action: str | int,
+        seed: int = 0,
+        length_scales: LengthScaleSpectrum | None = None,
+        frames: int | None = None,
+        persons: int | None = None,
+    ) -> Motion:
+        """One clip of ``action`` drawn with ``seed``."""
+        return self.sample_many(action, [seed], length_scales, frames, persons)[0]
+
+    def sample_many(
+        self,
+        action: str | int,
+        seeds: list[int],
+        length_scales: LengthScaleSpectrum | None = None,
+        frames: int | None = None,
+        persons: int | None = None,
+    ) -> list[Motion]:
+        self.check_persons(persons)
+        if frames is not None and not 1 <= frames <= self.config.frames:
+            raise SamplingError(f"frames must be between 1 and {self.config.frames}, got {frames}")
+        index = self.action_index(action)
+        z = self.latents(seeds, length_scales, self.config.frames)
+        joints = self.decode(z, torch.full((len(seeds),), index, dtype=torch.int64))
+        if frames is not None:
+            joints = joints[:, :, :frames]
+        return [
+            Motion(j, self.skeleton, self.fps, self.class_names[index], int(s))
+            for j, s in zip(joints, seeds, strict=True)
+        ]

@@ -1,0 +1,396 @@
+"""Conditional GAN training of the ActFormer generator (paper §3.3, Appendix B).
+
+`Trainer.steps()` is an iterator of `Progress` events: the command line prints them with tqdm,
+the app plots them, and stopping is simply ceasing to iterate (then `save()`), or calling
+`request_stop()`. Under ``torchrun`` the same loop runs with DistributedDataParallel: every
+rank draws the same global batch from the same random state and trains on its slice, so the
+result matches a single process at the same global batch.
+
+One iteration = ``d_steps`` discriminator updates (fresh real windows and fresh noise each)
+then one generator update. The fake batches of the discriminator steps come from a single
+generator pass, which is the same computation since G does not change between them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import torch
+import torch.distributed as dist
+import torch.nn.functional as F
+from torch.nn.parallel import DistributedDataParallel
+
+from core.atomic import write_text_atomic
+from core.checkpoint import (
+    CheckpointError,
+    flatten_state,
+    load_tensors,
+    save_model,
+    save_tensors,
+    unflatten_state,
+)
+from core.data.dataset import MotionDataset
+from core.data.windows import WindowSampler
+from core.models.discriminator import DiscriminatorConfig, GraphDiscriminator
+from core.models.generator import ActFormerGenerator, GeneratorConfig
+from core.prior import GaussianProcessPrior
+
+LossKind = Literal["hinge", "wgan-gp"]
+TRAINING_STATE = "training_state.safetensors"
+
+
+class TrainingDiverged(RuntimeError):
+    """A loss became NaN or infinite; the last good checkpoint is kept."""
+
+
+@dataclass
+class TrainingConfig:
+    iterations: int = 20000
+    batch_size: int = 64
+    d_steps: int = 4
+    lr: float = 2e-4
+    betas: tuple[float, float] = (0.0, 0.999)
+    loss: LossKind = "hinge"  # the authors' code; "wgan-gp" is the paper's text
+    gp_weight: float = 10.0
+    seed: int = 0
+    checkpoint_every: int = 500
+    log_every: int = 10
+    sqrt_class_sampling: bool = False
+    permute_persons: bool = True
+    bf16: bool = False
+    device: str = "auto"
+    prior: str = "gp"  # or "gaussian" (ablation)
+
+    def __post_init__(self) -> None:
+        self.betas = tuple(float(b) for b in self.betas)  # YAML/JSON ints break Adam
+        if self.loss not in ("hinge", "wgan-gp"):
+            raise ValueError(f"loss must be 'hinge' or 'wgan-gp', got {self.loss!r}")
+        if self.batch_size < 1 or self.d_steps < 1 or self.iterations < 0:
+            raise ValueError("batch_size and d_steps must be ≥ 1, iterations ≥ 0")
+
+
+@dataclass
+class Progress:
+    """One logged iteration. ``d_real``/``d_fake`` are mean discriminator scores."""
+
+    iteration: int
+    total: int
+    d_loss: float
+    g_loss: float
+    d_real: float
+    d_fake: float
+    seconds: float
+    checkpointed: bool = False
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def discriminator_loss(kind: LossKind, real: torch.Tensor, fake: torch.Tensor) -> torch.Tensor:
+    if kind == "hinge":
+        return F.relu(1 - real).mean() + F.relu(1 + fake).mean()
+    return fake.mean() - real.mean()
+
+
+def _distributed() -> tuple[int, int]:
+    if dist.is_available() and dist.is_initialized():
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+@dataclass
+class RunInfo:
+    """What a run folder says about its data (written to ``run.json``)."""
+
+    dataset: str
+    persons: int
+    class_names: list[str]
+    skeleton: dict
+    fps: float
+    bone_lengths: list[float]
+    generator: dict
+    discriminator: dict
+    training: dict
+    extra: dict = field(default_factory=dict)
+
+
+class Trainer:
+    """Owns G, D, their optimisers, the prior, the window sampler and the run folder."""
+
+    def __init__(
+        self,
+        dataset: MotionDataset,
+        out_dir: str | os.PathLike,
+        config: TrainingConfig,
+        generator_config: GeneratorConfig | None = None,
+        discriminator_widths: tuple[int, ...] | None = None,
+    ) -> None:
+        self.dataset, self.config = dataset, config
+        self.out_dir = Path(out_dir)
+        self.rank, self.world = _distributed()
+        self.device = resolve_device(config.device)
+        if config.batch_size % self.world:
+            raise ValueError(
+                f"batch size {config.batch_size} is not divisible by {self.world} processes"
+            )
+        torch.manual_seed(config.seed)  # model init and spectral-norm vectors
+        self.g_config = generator_config or GeneratorConfig(
+            num_classes=dataset.num_classes,
+            vertices=dataset.vertices,
+            channels=dataset.channels,
+            persons=dataset.persons,
+        )
+        self._check_compatible()
+        self.d_config = DiscriminatorConfig(
+            num_classes=dataset.num_classes,
+            vertices=dataset.vertices,
+            edges=list(dataset.skeleton.bones),
+            channels=dataset.channels,
+            persons=dataset.persons,
+            **({"widths": discriminator_widths} if discriminator_widths else {}),
+        )
+        self.generator = ActFormerGenerator(self.g_config).to(self.device)
+        self.discriminator = GraphDiscriminator(self.d_config).to(self.device)
+        self.g_opt = torch.optim.Adam(self.generator.parameters(), config.lr, config.betas)
+        self.d_opt = torch.optim.Adam(self.discriminator.parameters(), config.lr, config.betas)
+        self.prior = GaussianProcessPrior(
+            self.g_config.frames, self.g_config.latent_channels, kind=config.prior
+        )
+        self.sampler = WindowSampler(
+            dataset,
+            frames=self.g_config.frames,
+            seed=config.seed + 1,
+            sqrt_class_sampling=config.sqrt_class_sampling,
+            permute_persons=config.permute_persons,
+        )
+        self.noise = torch.Generator().manual_seed(config.seed + 2)
+        self.iteration = 0
+        self._stop = False
+        self._g_train, self._d_train = self.generator, self.discriminator
+        if self.world > 1:
+            ids = [self.device.index] if self.device.type == "cuda" else None
+            self._g_train = DistributedDataParallel(self.generator, device_ids=ids)
+            self._d_train = DistributedDataParallel(self.discriminator, device_ids=ids)
+
+    def _check_compatible(self) -> None:
+        ds, g = self.dataset, self.g_config
+        if (g.num_classes, g.vertices, g.channels, g.persons) != (
+            ds.num_classes, ds.vertices, ds.channels, ds.persons
+        ):  # fmt: skip
+            raise ValueError(
+                f"generator config (classes {g.num_classes}, vertices {g.vertices}, channels "
+                f"{g.channels}, persons {g.persons}) does not match dataset {ds.name!r} (classes "
+                f"{ds.num_classes}, vertices {ds.vertices}, channels {ds.channels}, persons "
+                f"{ds.persons})"
+            )
+
+    # --- one iteration ---------------------------------------------------------------
+
+    def _autocast(self):
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.bf16)
+
+    def _my_slice(self, t: torch.Tensor) -> torch.Tensor:
+        b = t.shape[0] // self.world
+        return t[self.rank * b : (self.rank + 1) * b].to(self.device)
+
+    def _noise(self, n: int) -> tuple[torch.Tensor, torch.Tensor]:
+        cfg = self.g_config
+        count = n if cfg.shared_latent else n * cfg.persons
+        z = self.prior.sample(count, generator=self.noise)
+        if not cfg.shared_latent:
+            z = z.view(n, cfg.persons, cfg.frames, cfg.latent_channels)
+        labels = torch.randint(cfg.num_classes, (n,), generator=self.noise)
+        return z, labels
+
+    def _gradient_penalty(self, real, fake, labels) -> torch.Tensor:
+        alpha = torch.rand(real.shape[0], 1, 1, 1, 1, generator=self.noise).to(real.device)
+        mixed = (alpha * real + (1 - alpha) * fake).requires_grad_(True)
+        score = self.discriminator(mixed, labels)
+        (grad,) = torch.autograd.grad(score.sum(), mixed, create_graph=True)
+        return ((grad.flatten(1).norm(dim=1) - 1) ** 2).mean()
+
+    def train_iteration(self) -> dict[str, float]:
+        cfg, b = self.config, self.config.batch_size
+        self.generator.train()
+        self.discriminator.train()
+        z, fake_labels = self._noise(cfg.d_steps * b)
+        with torch.no_grad(), self._autocast():
+            fakes = self.generator(self._my_slice_steps(z), self._my_slice_steps(fake_labels))
+        fakes = fakes.float()
+        fake_labels = self._my_slice_steps(fake_labels)
+        local = b // self.world
+        for k in range(cfg.d_steps):
+            real, real_labels = self.sampler.sample(b)
+            real, real_labels = self._my_slice(real), self._my_slice(real_labels)
+            fake = fakes[k * local : (k + 1) * local]
+            fl = fake_labels[k * local : (k + 1) * local]
+            with self._autocast():
+                scores = self._d_train(torch.cat([real, fake]), torch.cat([real_labels, fl]))
+            scores = scores.float()
+            d_real, d_fake = scores[:local], scores[local:]
+            d_loss = discriminator_loss(cfg.loss, d_real, d_fake)
+            if cfg.loss == "wgan-gp":
+                d_loss = d_loss + cfg.gp_weight * self._gradient_penalty(real, fake, real_labels)
+            self.d_opt.zero_grad(set_to_none=True)
+            d_loss.backward()
+            self.d_opt.step()
+        z, labels = self._noise(b)
+        z, labels = self._my_slice(z), self._my_slice(labels)
+        self.discriminator.requires_grad_(False)
+        with self._autocast():
+            g_loss = -self.discriminator(self._g_train(z, labels), labels).float().mean()
+        self.g_opt.zero_grad(set_to_none=True)
+        g_loss.backward()
+        self.g_opt.step()
+        self.discriminator.requires_grad_(True)
+        stats = torch.stack([d_loss.detach(), g_loss.detach(), d_real.mean(), d_fake.mean()])
+        if self.world > 1:
+            dist.all_reduce(stats)
+            stats /= self.world
+        values = dict(zip(("d_loss", "g_loss", "d_real", "d_fake"), stats.tolist(), strict=True))
+        if not all(math.isfinite(v) for v in values.values()):
+            raise TrainingDiverged(
+                f"iteration {self.iteration + 1}: loss is not finite ({values}); training stopped, "
+                f"the last good checkpoint in {self.out_dir} is kept"
+            )
+        self.iteration += 1
+        return values
+
+    def _my_slice_steps(self, t: torch.Tensor) -> torch.Tensor:
+        """This rank's share of each of the d_steps global batches, concatenated."""
+        if self.world == 1:
+            return t.to(self.device)
+        steps = t.view(self.config.d_steps, self.config.batch_size, *t.shape[1:])
+        return torch.cat([self._my_slice(s) for s in steps])
+
+    # --- the loop --------------------------------------------------------------------
+
+    def request_stop(self) -> None:
+        self._stop = True
+
+    def steps(self, on_progress: Callable[[Progress], None] | None = None) -> Iterator[Progress]:
+        """Train until ``config.iterations`` (or a stop request), yielding logged iterations.
+
+        A checkpoint is written every ``checkpoint_every`` iterations and at the end.
+        """
+        cfg = self.config
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        if self.rank == 0:
+            self._write_run_info()
+        while self.iteration < cfg.iterations and not self._stop:
+            start = time.perf_counter()
+            values = self.train_iteration()
+            seconds = time.perf_counter() - start
+            checkpointed = self.iteration % cfg.checkpoint_every == 0
+            if checkpointed:
+                self.save()
+            if self.iteration % cfg.log_every == 0 or checkpointed or self.iteration == 1:
+                event = Progress(self.iteration, cfg.iterations, seconds=seconds,
+                                 checkpointed=checkpointed, **values)  # fmt: skip
+                if self.rank == 0:
+                    self._log(event)
+                if on_progress:
+                    on_progress(event)
+                yield event
+        if self.iteration % cfg.checkpoint_every:
+            self.save()
+
+    def run(self) -> int:
+        for _ in self.steps():
+            pass
+        return self.iteration
+
+    # --- persistence -----------------------------------------------------------------
+
+    def run_info(self) -> RunInfo:
+        ds = self.dataset
+        return RunInfo(
+            dataset=ds.name,
+            persons=ds.persons,
+            class_names=list(ds.class_names),
+            skeleton=ds.skeleton.to_dict(),
+            fps=ds.fps,
+            bone_lengths=ds.bone_lengths.tolist(),
+            generator=self.g_config.to_dict(),
+            discriminator=self.d_config.to_dict(),
+            training=asdict(self.config),
+            extra=dict(ds.metadata),
+        )
+
+    def _write_run_info(self) -> None:
+        path = self.out_dir / "run.json"
+        write_text_atomic(path, json.dumps(asdict(self.run_info()), indent=2) + "\n")
+
+    def _log(self, event: Progress) -> None:
+        with open(self.out_dir / "metrics.jsonl", "a", encoding="utf-8") as f:
+            f.write(json.dumps(event.to_dict()) + "\n")
+
+    def save(self) -> None:
+        """Write the training state and the sampling model (rank 0 only), atomically."""
+        if self.rank != 0:
+            return
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        tensors: dict[str, torch.Tensor] = {}
+        layout = {}
+        parts = {
+            "generator": self.generator.state_dict(),
+            "discriminator": self.discriminator.state_dict(),
+            "g_opt": self.g_opt.state_dict(),
+            "d_opt": self.d_opt.state_dict(),
+            "sampler": self.sampler.state_dict(),
+            "noise": {"state": self.noise.get_state()},
+        }
+        for name, state in parts.items():
+            flat, layout[name] = flatten_state(name, state)
+            tensors.update(flat)
+        meta = {"iteration": self.iteration, "layout": layout, "run": asdict(self.run_info())}
+        save_tensors(self.out_dir / TRAINING_STATE, tensors, meta)
+        info = asdict(self.run_info())
+        info["iteration"] = self.iteration
+        save_model(self.out_dir / "model", self.generator, info)
+
+    def resume(self) -> None:
+        """Continue from ``out_dir/training_state.safetensors`` bit-exactly."""
+        path = self.out_dir / TRAINING_STATE
+        tensors, meta = load_tensors(path)
+        saved_cfg = meta.get("run", {}).get("generator")
+        if saved_cfg != self.g_config.to_dict():
+            raise CheckpointError(
+                f"{path}: generator config differs from this run's ({saved_cfg} vs "
+                f"{self.g_config.to_dict()})"
+            )
+        layout = meta["layout"]
+        state = {k: unflatten_state(tensors, v) for k, v in layout.items()}
+        self.generator.load_state_dict(state["generator"])
+        self.discriminator.load_state_dict(state["discriminator"])
+        self.g_opt.load_state_dict(state["g_opt"])
+        self.d_opt.load_state_dict(state["d_opt"])
+        self.sampler.load_state_dict(state["sampler"])
+        self.noise.set_state(state["noise"]["state"])
+        self.iteration = int(meta["iteration"])
+        self._truncate_log()
+
+    def _truncate_log(self) -> None:
+        """Drop log lines written after the checkpoint being resumed from."""
+        log = self.out_dir / "metrics.jsonl"
+        if self.rank != 0 or not log.exists():
+            return
+        kept = [
+            line
+            for line in log.read_text(encoding="utf-8").splitlines()
+            if line.strip() and json.loads(line)["iteration"] <= self.iteration
+        ]
+        write_text_atomic(log, "".join(line + "\n" for line in kept))

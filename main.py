@@ -1,0 +1,32 @@
+"""ActFormer Lab. With no subcommand, opens the app; subcommands run headless work."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from core.cli import add_subcommands
+
+    parser = argparse.ArgumentParser(prog="main.py", description=__doc__)
+    parser.add_argument("--screenshot", metavar="FILE.png", help="save a window screenshot, exit")
+    parser.add_argument("--action", help="action shown at start-up")
+    parser.add_argument("--persons", type=int, default=1, help="persons shown at start-up")
+    add_subcommands(parser.add_subparsers(dest="command", metavar="COMMAND"))
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command is None:
+        from app.launch import launch
+
+        return launch(args)
+    from core.cli import run_subcommand
+
+    return run_subcommand(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,101 @@
+import pytest
+import torch
+
+from core.models.discriminator import DiscriminatorConfig, GraphDiscriminator
+from core.models.generator import ActFormerGenerator, GeneratorConfig
+from core.skeleton import NTU25
+
+
+def n_params(module):
+    return sum(p.numel() for p in module.parameters())
+
+
+def test_generator_parameter_counts_match_reference():
+    # reference-implementation facts: NTU-1P 715,075; NTU-2P 1,358,075 (free PE table)
+    assert n_params(ActFormerGenerator(GeneratorConfig(num_classes=94))) == 715_075
+    two = ActFormerGenerator(
+        GeneratorConfig(num_classes=26, persons=2, positional_encoding="independent")
+    )
+    assert n_params(two) == 1_358_075
+    factored = n_params(ActFormerGenerator(GeneratorConfig(num_classes=26, persons=2)))
+    assert abs(factored - 1_358_075) / 1_358_075 < 0.05
+
+
+def test_discriminator_parameter_count_near_reference():
+    d = GraphDiscriminator(
+        DiscriminatorConfig(num_classes=26, vertices=25, edges=list(NTU25.bones), persons=2)
+    )
+    assert abs(n_params(d) - 5_174_593) / 5_174_593 < 0.01
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {},
+        {"positional_encoding": "independent"},
+        {"positional_encoding": "sinusoidal"},
+        {"interaction": "concat"},
+        {"shared_latent": False},
+    ],
+)
+def test_generator_variants_output_shapes_and_unit_limbs(overrides):
+    cfg = GeneratorConfig(
+        num_classes=5, persons=3, frames=20, latent_channels=16, width=64, heads=4, **overrides
+    )
+    g = ActFormerGenerator(cfg).eval()
+    z_shape = (2, 20, 16) if cfg.shared_latent else (2, 3, 20, 16)
+    out = g(torch.randn(z_shape), torch.tensor([0, 4]))
+    assert out.shape == (2, 3, 20, 25, 3)
+    torch.testing.assert_close(out[..., 1:, :].norm(dim=-1), torch.ones(2, 3, 20, 24))
+
+
+def test_shared_latent_and_person_encoding_make_persons_differ_but_share_input():
+    cfg = GeneratorConfig(num_classes=2, persons=2, frames=10, latent_channels=8, width=32, heads=4)
+    g = ActFormerGenerator(cfg).eval()
+    with torch.no_grad():
+        g.positions.person.zero_()  # no person encoding: shared z gives identical persons
+        same = g(torch.randn(1, 10, 8), torch.tensor([1]))
+        torch.testing.assert_close(same[:, 0], same[:, 1])
+        g.positions.person.normal_()
+        diff = g(torch.randn(1, 10, 8), torch.tensor([1]))
+    assert (diff[:, 0] - diff[:, 1]).abs().max() > 1e-3
+
+
+def test_generator_depends_on_label():
+    cfg = GeneratorConfig(num_classes=3, frames=10, latent_channels=8, width=32, heads=4)
+    g = ActFormerGenerator(cfg).eval()
+    z = torch.randn(1, 10, 8)
+    assert (g(z, torch.tensor([0])) - g(z, torch.tensor([2]))).abs().max() > 1e-4
+
+
+def test_rot6d_output_head():
+    cfg = GeneratorConfig(
+        num_classes=3, vertices=25, channels=6, frames=10, latent_channels=8, output="rot6d"
+    )
+    out = ActFormerGenerator(cfg).eval()(torch.randn(2, 10, 8), torch.tensor([0, 1]))
+    a, b = out[..., :24, :3], out[..., :24, 3:]
+    torch.testing.assert_close(a.norm(dim=-1), torch.ones(2, 1, 10, 24))
+    torch.testing.assert_close((a * b).sum(-1), torch.zeros(2, 1, 10, 24), atol=1e-5, rtol=0)
+
+
+def test_discriminator_scores_and_conditioning():
+    cfg = DiscriminatorConfig(
+        num_classes=4, vertices=25, edges=list(NTU25.bones), persons=2, widths=(8, 8, 8, 8, 8)
+    )
+    d = GraphDiscriminator(cfg)
+    x = torch.randn(3, 2, 60, 25, 3)
+    scores = d(x, torch.tensor([0, 1, 2]))
+    assert scores.shape == (3,)
+    assert not torch.allclose(d(x, torch.tensor([0, 0, 0])), d(x, torch.tensor([3, 3, 3])))
+    # persons are concatenated, not pooled: swapping them changes the score
+    assert not torch.allclose(d(x, torch.tensor([0, 1, 2])), d(x.flip(1), torch.tensor([0, 1, 2])))
+
+
+def test_discriminator_sees_motion_difference():
+    cfg = DiscriminatorConfig(
+        num_classes=1, vertices=25, edges=list(NTU25.bones), widths=(8, 8, 8, 8, 8)
+    )
+    d = GraphDiscriminator(cfg).eval()
+    x = torch.randn(1, 1, 60, 25, 3, requires_grad=True)
+    d(x, torch.tensor([0])).sum().backward()
+    assert x.grad.abs().sum() > 0

@@ -1,0 +1,146 @@
+import json
+
+import pytest
+import torch
+from toy_data import SMALL_D_WIDTHS, small_generator_config, toy_dataset
+
+from core.checkpoint import load_tensors
+from core.data.windows import WindowSampler, ping_pong_indices
+from core.sampling import MotionSampler
+from core.training import TRAINING_STATE, Trainer, TrainingConfig, TrainingDiverged
+
+
+def make_trainer(out, iterations, dataset=None, **config):
+    dataset = dataset or toy_dataset()
+    settings = dict(iterations=iterations, batch_size=8, checkpoint_every=2, log_every=1, seed=3)
+    settings.update(config)
+    return Trainer(
+        dataset,
+        out,
+        TrainingConfig(**settings),
+        generator_config=small_generator_config(dataset),
+        discriminator_widths=SMALL_D_WIDTHS,
+    )
+
+
+def test_ping_pong_indices():
+    assert ping_pong_indices(3, 8).tolist() == [0, 1, 2, 1, 0, 1, 2, 1]
+    assert ping_pong_indices(3, 4, start=2).tolist() == [2, 1, 0, 1]
+    assert ping_pong_indices(1, 3).tolist() == [0, 0, 0]
+
+
+def test_window_sampler_shapes_crops_and_permutation():
+    ds = toy_dataset(persons=2)
+    batch, labels = WindowSampler(ds, frames=16, seed=0).sample(32)
+    assert batch.shape == (32, 2, 16, 25, 3) and labels.shape == (32,)
+
+    ds.clips, ds.labels = [ds.clips[-1]], ds.labels[-1:]  # one clip of 43 frames
+    clip = ds.clips[0]
+    windows, _ = WindowSampler(ds, frames=16, seed=0, permute_persons=True).sample(64)
+    orders = set()
+    for window in windows:
+        for order in ((0, 1), (1, 0)):
+            starts = [t for t in range(clip.shape[1] - 15)
+                      if torch.equal(window, clip[list(order), t : t + 16])]  # fmt: skip
+            if starts:
+                orders.add(order)
+                break
+        else:
+            raise AssertionError("window is not a crop of the clip")
+    assert orders == {(0, 1), (1, 0)}
+    fixed, _ = WindowSampler(ds, frames=16, seed=0, permute_persons=False).sample(64)
+    assert all(any(torch.equal(w, clip[:, t : t + 16]) for t in range(28)) for w in fixed)
+
+
+def test_sqrt_class_sampling_flattens_long_tail():
+    ds = toy_dataset(persons=1, clips=40, classes=2)
+    ds.labels = torch.tensor([0] * 36 + [1] * 4)
+    plain = WindowSampler(ds, frames=8, seed=0).sample(4000)[1].float().mean().item()
+    sqrt = WindowSampler(ds, frames=8, seed=0, sqrt_class_sampling=True).sample(4000)[1]
+    share = sqrt.float().mean().item()
+    assert abs(plain - 0.1) < 0.03
+    assert abs(share - 2 / (6 + 2)) < 0.03  # √4 / (√36 + √4)
+
+
+def test_training_runs_and_logs(tmp_path):
+    trainer = make_trainer(tmp_path, iterations=3)
+    events = list(trainer.steps())
+    assert [e.iteration for e in events] == [1, 2, 3]
+    lines = [json.loads(x) for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert [x["iteration"] for x in lines] == [1, 2, 3]
+    assert {"d_loss", "g_loss", "d_real", "d_fake", "seconds"} <= set(lines[0])
+    assert (tmp_path / TRAINING_STATE).exists()
+    sampler = MotionSampler.load(tmp_path / "model.safetensors")
+    motion = sampler.sample("class1", seed=5)
+    assert motion.joints.shape == (2, 16, 25, 3)
+
+
+def test_resume_is_bit_exact(tmp_path):
+    straight = make_trainer(tmp_path / "a", iterations=4)
+    straight.run()
+    first = make_trainer(tmp_path / "b", iterations=2)
+    first.run()
+    resumed = make_trainer(tmp_path / "b", iterations=4)
+    resumed.resume()
+    assert resumed.iteration == 2
+    resumed.run()
+    for key, value in straight.generator.state_dict().items():
+        assert torch.equal(value, resumed.generator.state_dict()[key]), key
+    for key, value in straight.discriminator.state_dict().items():
+        assert torch.equal(value, resumed.discriminator.state_dict()[key]), key
+    log_a = (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()
+    log_b = (tmp_path / "b" / "metrics.jsonl").read_text().splitlines()
+    strip = [
+        {k: v for k, v in json.loads(x).items() if k not in ("seconds", "total")} for x in log_a
+    ]
+    assert strip == [
+        {k: v for k, v in json.loads(x).items() if k not in ("seconds", "total")} for x in log_b
+    ]
+
+
+def test_same_seed_same_weights(tmp_path):
+    a, b = make_trainer(tmp_path / "a", 2), make_trainer(tmp_path / "b", 2)
+    a.run(), b.run()
+    assert all(
+        torch.equal(v, b.generator.state_dict()[k]) for k, v in a.generator.state_dict().items()
+    )
+
+
+@pytest.mark.parametrize("loss", ["hinge", "wgan-gp"])
+def test_losses_and_bf16(tmp_path, loss):
+    trainer = make_trainer(tmp_path, iterations=2, loss=loss, bf16=True)
+    events = list(trainer.steps())
+    assert all(torch.isfinite(torch.tensor(e.d_loss)) for e in events)
+
+
+def test_nan_stops_and_keeps_last_good_checkpoint(tmp_path):
+    trainer = make_trainer(tmp_path, iterations=10, checkpoint_every=1)
+    steps = trainer.steps()
+    next(steps)  # iteration 1 is checkpointed
+    before = load_tensors(tmp_path / TRAINING_STATE)[1]["iteration"]
+    with torch.no_grad():
+        for p in trainer.generator.parameters():
+            p.fill_(float("nan"))
+    with pytest.raises(TrainingDiverged, match="not finite.*last good checkpoint"):
+        next(steps)
+    tensors, meta = load_tensors(tmp_path / TRAINING_STATE)
+    assert meta["iteration"] == before == 1
+    assert all(torch.isfinite(t).all() for k, t in tensors.items() if t.is_floating_point())
+
+
+def test_stop_request_saves_checkpoint(tmp_path):
+    trainer = make_trainer(tmp_path, iterations=50, checkpoint_every=100)
+    for event in trainer.steps():
+        if event.iteration == 3:
+            trainer.request_stop()
+    assert load_tensors(tmp_path / TRAINING_STATE)[1]["iteration"] == 3
+
+
+def test_resume_rejects_other_model(tmp_path):
+    make_trainer(tmp_path, iterations=1).run()
+    ds = toy_dataset()
+    other = Trainer(ds, tmp_path, TrainingConfig(iterations=2, batch_size=8),
+                    generator_config=small_generator_config(ds, width=64),
+                    discriminator_widths=SMALL_D_WIDTHS)  # fmt: skip
+    with pytest.raises(ValueError, match="generator config differs"):
+        other.resume()

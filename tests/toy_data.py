@@ -1,0 +1,46 @@
+"""Small random-but-valid datasets for training tests (constant bone lengths via FK)."""
+
+from __future__ import annotations
+
+import torch
+
+from core.data.dataset import MotionDataset
+from core.models.generator import GeneratorConfig
+from core.motion import Motion
+from core.representations import forward_kinematics
+from core.rotations import axis_angle_to_matrix
+from core.skeleton import NTU25
+
+
+def toy_dataset(
+    persons: int = 2, clips: int = 12, classes: int = 3, seed: int = 0
+) -> MotionDataset:
+    g = torch.Generator().manual_seed(seed)
+    offsets = torch.randn(25, 3, generator=g) * 0.1
+    motions = []
+    for i in range(clips):
+        frames = 10 + 3 * i  # some shorter than the window, some longer
+        rots = axis_angle_to_matrix(torch.randn(persons, frames, 25, 3, generator=g) * 0.2)
+        root = torch.randn(persons, frames, 3, generator=g)
+        motions.append(Motion(forward_kinematics(rots, offsets, root, NTU25).numpy(), NTU25))
+    names = tuple(f"class{c}" for c in range(classes))
+    return MotionDataset.from_motions("toy", motions, [i % classes for i in range(clips)], names)
+
+
+def small_generator_config(dataset: MotionDataset, **overrides) -> GeneratorConfig:
+    fields = dict(
+        num_classes=dataset.num_classes,
+        vertices=dataset.vertices,
+        channels=dataset.channels,
+        persons=dataset.persons,
+        frames=16,
+        latent_channels=8,
+        width=32,
+        depth=1,
+        heads=4,
+    )
+    fields.update(overrides)
+    return GeneratorConfig(**fields)
+
+
+SMALL_D_WIDTHS = (8, 8, 8, 8, 8)

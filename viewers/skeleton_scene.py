@@ -1,0 +1,201 @@
+"""`SkeletonScene`: stick-figure rendering of a `Motion` in any pyvista plotter.
+
+Actors are built once; `SkeletonScene.set_frame` only moves points, so playback costs one
+small array copy per person and frame. The same code renders into an off-screen
+``pyvista.Plotter`` (tests, video export) and into the app's ``pyvistaqt.QtInteractor``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import pyvista as pv
+
+from core.motion import Motion
+
+# Okabe & Ito's colour-blind-safe palette, most distinct first. Yellow and sky blue
+# come last: they read poorly on the white background.
+PERSON_COLOURS: tuple[str, ...] = (
+    "#0072B2",  # blue
+    "#D55E00",  # vermillion
+    "#009E73",  # bluish green
+    "#CC79A7",  # reddish purple
+    "#E69F00",  # orange
+    "#56B4E9",  # sky blue
+    "#F0E442",  # yellow
+)
+BACKGROUND = "white"
+GRID_COLOUR = "#B0B0B0"
+TEXT_COLOUR = "#202020"
+
+CameraPreset = Literal["front", "side", "top", "follow"]
+CAMERA_PRESETS: tuple[str, ...] = ("front", "side", "top", "follow")
+
+
+def _rgb(hex_colour: str) -> np.ndarray:
+    """``"#RRGGBB"`` -> float RGB in [0, 1], shape ``(3,)``."""
+    h = hex_colour.lstrip("#")
+    return np.array([int(h[k : k + 2], 16) for k in (0, 2, 4)], dtype=np.float64) / 255.0
+
+
+def side_colours(base: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(centre, left, right) uint8 RGB shades of one person's colour.
+
+    The left side is the colour blended 45% towards white, the right side darkened to 60%,
+    so the sides stay apart even in greyscale.
+    """
+    c = _rgb(base)
+    left = c + 0.45 * (1.0 - c)
+    right = 0.6 * c
+    return tuple((np.clip(x, 0, 1) * 255).round().astype(np.uint8) for x in (c, left, right))
+
+
+@dataclass
+class _PersonActors:
+    bones: pv.PolyData  # J points, one line cell per bone
+    joints: pv.PolyData  # J points, one vertex cell per joint
+
+
+class SkeletonScene:
+    """Stick figures of every person in a `Motion`, plus a ground grid and a caption.
+
+    Args:
+        plotter: any pyvista ``BasePlotter`` (off-screen ``Plotter`` or ``QtInteractor``).
+        motion: the clip; ``motion.joints`` is ``(P, T, J, 3)`` metres, Y up.
+        camera: initial camera preset, one of `CAMERA_PRESETS`.
+        bone_width / joint_size: line width and point size in pixels.
+    """
+
+    def __init__(
+        self,
+        plotter: pv.BasePlotter,
+        motion: Motion,
+        *,
+        camera: CameraPreset = "front",
+        bone_width: float = 6.0,
+        joint_size: float = 11.0,
+    ) -> None:
+        if motion.num_frames == 0:
+            raise ValueError("SkeletonScene: the motion has no frames")
+        self.plotter = plotter
+        self.motion = motion
+        self.frame = 0
+        self.camera_preset: CameraPreset = camera
+        self._bone_width, self._joint_size = bone_width, joint_size
+        joints = motion.joints  # (P, T, J, 3)
+        lo, hi = joints.reshape(-1, 3).min(0), joints.reshape(-1, 3).max(0)
+        # Camera distance: fits the whole clip (never closer than for a 2 m box).
+        self._extent = float(max(np.linalg.norm(hi - lo), 2.0))
+
+        plotter.set_background(BACKGROUND)
+        self._add_ground(lo, hi)
+        self.persons = [self._add_person(p) for p in range(motion.num_persons)]
+        self.caption = plotter.add_text(
+            self._caption_text(), position=(10, 10), font_size=12, color=TEXT_COLOUR
+        )
+        self.set_camera(camera)
+
+    # --- building (once) ----------------------------------------------------------------
+
+    def _add_ground(self, lo: np.ndarray, hi: np.ndarray) -> None:
+        """A wireframe grid at y=0 with 0.5 m cells covering the clip's XZ footprint."""
+        centre_xz = (lo[[0, 2]] + hi[[0, 2]]) / 2
+        size = float(np.ceil(max(hi[0] - lo[0], hi[2] - lo[2], 3.0) + 2.0))
+        cells = int(size / 0.5)
+        self.ground = pv.Plane(
+            center=(centre_xz[0], 0.0, centre_xz[1]),
+            direction=(0.0, 1.0, 0.0),
+            i_size=size,
+            j_size=size,
+            i_resolution=cells,
+            j_resolution=cells,
+        )
+        self.plotter.add_mesh(
+            self.ground, style="wireframe", color=GRID_COLOUR, line_width=1, lighting=False
+        )
+
+    def _add_person(self, p: int) -> _PersonActors:
+        skeleton = self.motion.skeleton
+        centre, left, right = side_colours(PERSON_COLOURS[p % len(PERSON_COLOURS)])
+        joint_rgb = np.tile(centre, (skeleton.num_joints, 1))
+        joint_rgb[list(skeleton.left_joints)] = left
+        joint_rgb[list(skeleton.right_joints)] = right
+        points = self.motion.joints[p, self.frame].copy()  # (J, 3)
+
+        bones = pv.PolyData(points, lines=np.array([(2, c, q) for c, q in skeleton.bones]))
+        # A bone takes the side of its child joint (the shoulder bone is left, the neck centre).
+        bones.cell_data["rgb"] = joint_rgb[[c for c, _ in skeleton.bones]]
+        self.plotter.add_mesh(
+            bones, scalars="rgb", rgb=True, line_width=self._bone_width, render_lines_as_tubes=True
+        )
+
+        joints = pv.PolyData(points.copy())
+        joints.point_data["rgb"] = joint_rgb
+        self.plotter.add_mesh(
+            joints,
+            scalars="rgb",
+            rgb=True,
+            point_size=self._joint_size,
+            render_points_as_spheres=True,
+        )
+        return _PersonActors(bones, joints)
+
+    def _caption_text(self) -> str:
+        action = self.motion.action or "unlabelled"
+        return f"{action}    frame {self.frame + 1}/{self.motion.num_frames}"
+
+    # --- per frame ----------------------------------------------------------------------
+
+    @property
+    def num_frames(self) -> int:
+        return self.motion.num_frames
+
+    def set_frame(self, i: int, *, render: bool = True) -> None:
+        """Move every person to frame ``i`` (0 <= i < T); no actor is created or removed."""
+        if not 0 <= i < self.num_frames:
+            raise IndexError(f"frame {i} out of range 0..{self.num_frames - 1}")
+        self.frame = i
+        for p, person in enumerate(self.persons):
+            points = self.motion.joints[p, i].copy()  # (J, 3)
+            person.bones.points = points
+            person.joints.points = points
+        self.caption.input = self._caption_text()
+        if self.camera_preset == "follow":
+            self._aim(self._group_centre(), self.plotter.camera.position - self._focal())
+        if render:
+            self.plotter.render()
+
+    # --- camera -------------------------------------------------------------------------
+
+    def _group_centre(self) -> np.ndarray:
+        """Mean joint position of all persons at the current frame, shape ``(3,)``."""
+        return self.motion.joints[:, self.frame].reshape(-1, 3).mean(0).astype(np.float64)
+
+    def _focal(self) -> np.ndarray:
+        return np.asarray(self.plotter.camera.focal_point, dtype=np.float64)
+
+    def _aim(self, focal: np.ndarray, offset: np.ndarray, up=(0.0, 1.0, 0.0)) -> None:
+        camera = self.plotter.camera
+        camera.focal_point = tuple(focal)
+        camera.position = tuple(focal + offset)
+        camera.up = up
+        self.plotter.reset_camera_clipping_range()
+
+    def set_camera(self, preset: CameraPreset) -> None:
+        """Aim at the group's centre from the front (+Z), side (+X), top (+Y) or, with
+        ``"follow"``, from a raised front-right view that tracks the group every frame."""
+        d = 1.6 * self._extent
+        views = {
+            "front": ((0.0, 0.0, d), (0.0, 1.0, 0.0)),
+            "side": ((d, 0.0, 0.0), (0.0, 1.0, 0.0)),
+            "top": ((0.0, d, 0.0), (0.0, 0.0, -1.0)),
+            "follow": ((0.5 * d, 0.35 * d, 0.85 * d), (0.0, 1.0, 0.0)),
+        }
+        if preset not in views:
+            raise ValueError(f"unknown camera preset {preset!r}; presets are {CAMERA_PRESETS}")
+        self.camera_preset = preset
+        offset, up = views[preset]
+        self._aim(self._group_centre(), np.array(offset), up)
+        self.plotter.render()
