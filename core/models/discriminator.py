@@ -62,7 +62,8 @@ class _Weight(nn.Module):
 class GraphTemporalConv(nn.Module):
     """Per-joint temporal convolution, mixed (and optionally pooled) over the graph.
 
-    Input and output layout: ``(V, N, T, C)`` (joints first, channels last).
+    Input and output layout: ``(V, C, N, T)`` (joints, channels, batch, time), chosen so that
+    the windows, the per-joint matmul and the joint mixing are all copy-free views.
 
     Args:
         mixing: ``(K, V_out, V_in)``; ``pooling @ partition_k`` for coarsening layers.
@@ -78,19 +79,33 @@ class GraphTemporalConv(nn.Module):
         self.register_buffer("mixing", torch.from_numpy(mixing).float())
         # one (n_in·kernel → n_out) filter per partition and input joint
         self.filters = _maybe_sn(_Weight(v_in * k * n_out, n_in * kernel), sn)
-        self.bias = nn.Parameter(torch.zeros(n_out))
+        self.bias = nn.Parameter(torch.zeros(n_out, 1))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        v, n, _, c = x.shape
-        x = F.pad(x, (0, 0, self.padding, self.padding))
-        windows = x.unfold(2, self.kernel, self.stride)  # (V, N, T', C, kernel)
-        t_out = windows.shape[2]
-        windows = windows.reshape(v, n * t_out, c * self.kernel)
+        v, c, n, _ = x.shape
+        windows = temporal_windows(x, self.kernel, self.stride, self.padding)  # (V, C, k, N, T')
+        t_out = windows.shape[-1]
+        windows = windows.view(v, c * self.kernel, n * t_out)
         w = self.filters.weight.view(v, self.partitions * self.n_out, c * self.kernel)
-        y = torch.bmm(windows, w.transpose(1, 2))  # (V_in, N·T', K·C_out)
-        y = y.view(v, n * t_out, self.partitions, self.n_out)
-        out = torch.einsum("kwv,vnkc->wnc", self.mixing, y) + self.bias
-        return out.view(-1, n, t_out, self.n_out)
+        y = torch.bmm(w, windows)  # (V_in, K·C_out, N·T')
+        mixing = self.mixing.to(y.dtype)
+        out = sum(
+            mixing[k] @ y[:, k * self.n_out : (k + 1) * self.n_out].reshape(v, -1)
+            for k in range(self.partitions)
+        )  # (V_out, C_out·N·T')
+        out = out.view(-1, self.n_out, n * t_out) + self.bias
+        return out.view(-1, self.n_out, n, t_out)
+
+
+def temporal_windows(x: torch.Tensor, kernel: int, stride: int, padding: int) -> torch.Tensor:
+    """Sliding windows along the last axis of ``(V, C, N, T)`` → ``(V, C, kernel, N, T')``.
+
+    Stacking strided slices gives the windows contiguous in the order the matmuls want.
+    """
+    x = F.pad(x, (padding, padding))
+    t_out = (x.shape[-1] - kernel) // stride + 1
+    span = stride * (t_out - 1) + 1
+    return torch.stack([x[..., tap : tap + span : stride] for tap in range(kernel)], dim=2)
 
 
 class GraphDiscriminator(nn.Module):
@@ -119,8 +134,10 @@ class GraphDiscriminator(nn.Module):
             ]
         )
         self.coarse_vertices = part_coarse.shape[-1]
-        # a plain convolution spanning all coarse vertices, temporal kernel 4, stride 2
-        self.final = _maybe_sn(nn.Conv2d(w[3], w[4], (self.coarse_vertices, 4), (1, 2), (0, 1)), sn)
+        # a plain convolution spanning all coarse vertices, temporal kernel 4, stride 2,
+        # computed as a matmul over (vertex, channel, tap) windows
+        self.final = _maybe_sn(_Weight(w[4], self.coarse_vertices * w[3] * 4), sn)
+        self.final_bias = nn.Parameter(torch.zeros(w[4]))
         self.score = _maybe_sn(nn.Linear(w[4], 1), sn)
         self.class_embedding = _maybe_sn(nn.Embedding(cfg.num_classes, w[4]), sn)
 
@@ -129,12 +146,14 @@ class GraphDiscriminator(nn.Module):
         n, p, t, v, c = x.shape
         diff = torch.cat([torch.zeros_like(x[:, :, :1]), x[:, :, 1:] - x[:, :, :-1]], dim=2)
         h = torch.cat([x, diff], dim=-1)  # (N, P, T, V, 2C)
-        h = h.permute(3, 0, 2, 1, 4).reshape(v, n, t, p * 2 * c)
+        h = h.permute(3, 1, 4, 0, 2).reshape(v, p * 2 * c, n, t)  # (V, C', N, T)
         for layer in self.layers:
             h = F.leaky_relu(layer(h), 0.2)
-        h = h.permute(1, 3, 0, 2)  # (N, C, V, T)
-        h = F.leaky_relu(self.final(h), 0.2)
-        return h.sum(dim=(2, 3))
+        windows = temporal_windows(h, kernel=4, stride=2, padding=1)  # (V, C, 4, N, T')
+        t_out = windows.shape[-1]
+        windows = windows.reshape(-1, n * t_out)  # (V·C·4, N·T')
+        h = F.leaky_relu(self.final.weight @ windows + self.final_bias[:, None], 0.2)
+        return h.view(-1, n, t_out).sum(dim=2).T  # (N, C_final)
 
     def forward(self, x: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
         h = self.features(x)

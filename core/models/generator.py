@@ -103,11 +103,10 @@ class SelfAttention(nn.Module):
             return t.view(b, s, self.heads, w // self.heads).transpose(1, 2)
 
         q, k, v = split(self.q(x)), split(self.k(x)), split(self.v(x))
-        # The attention core runs in float32 (the CPU kernels' bfloat16 backward is slower at
-        # these sizes); over a handful of persons the plain "math" kernel beats the fused one.
+        # Over a handful of persons (the I-Former) the plain "math" kernel beats the fused one.
         backend = SDPBackend.MATH if s <= SHORT_SEQUENCE else SDPBackend.FLASH_ATTENTION
         with sdpa_kernel([backend, SDPBackend.MATH]):
-            y = F.scaled_dot_product_attention(q.float(), k.float(), v.float()).to(q.dtype)
+            y = F.scaled_dot_product_attention(q, k, v)
         return self.proj(y.transpose(1, 2).reshape(b, s, w))
 
 

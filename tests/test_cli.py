@@ -1,0 +1,112 @@
+"""The headless command line: sample / actions / train, and its error handling."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from toy_data import SMALL_D_WIDTHS, small_generator_config, toy_dataset
+
+from core.training import Trainer, TrainingConfig
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run_main(*args, cwd=None):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run(
+        [sys.executable, str(ROOT / "main.py"), *map(str, args)],
+        capture_output=True, text=True, env=env, cwd=cwd, timeout=300,
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("run")
+    ds = toy_dataset(persons=2)
+    Trainer(ds, out, TrainingConfig(iterations=1, batch_size=4),
+            generator_config=small_generator_config(ds),
+            discriminator_widths=SMALL_D_WIDTHS).run()  # fmt: skip
+    return out / "model.safetensors"
+
+
+def test_sample_writes_motion_file_and_is_repeatable(model, tmp_path):
+    a, b = tmp_path / "a.npz", tmp_path / "b.npz"
+    for out in (a, b):
+        result = run_main("sample", "--checkpoint", model, "--action", "class1",
+                          "--persons", 2, "--seed", 11, "--out", out)  # fmt: skip
+        assert result.returncode == 0, result.stderr
+    with np.load(a) as x, np.load(b) as y:
+        assert x["joints"].shape == (2, 16, 25, 3) and x["joints"].dtype == np.float32
+        np.testing.assert_array_equal(x["joints"], y["joints"])
+        assert str(x["action"]) == "class1" and int(x["seed"]) == 11
+        assert len(x["joint_names"]) == 25 and x["parents"][0] == -1
+    c = tmp_path / "c.npz"
+    run_main("sample", "--checkpoint", model, "--action", "class1", "--seed", 12,
+             "--length-scales", 1, 50, 2, "--out", c)  # fmt: skip
+    with np.load(a) as x, np.load(c) as z:
+        assert not np.array_equal(x["joints"], z["joints"])
+
+
+def test_actions_lists_classes(model):
+    result = run_main("actions", "--checkpoint", model)
+    assert result.returncode == 0
+    assert result.stdout.split() == ["0", "class0", "1", "class1", "2", "class2"]
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--action", "moonwalk"], "unknown action 'moonwalk'; this model knows: class0"),
+        (["--action", "class0", "--persons", "3"], "generates 2 person(s), not 3"),
+        (["--action", "class0", "--length-scales", "5", "1", "1"], "below the minimum"),
+        (["--action", "class0", "--length-scales", "0", "1", "1"], "must be a positive"),
+    ],
+)
+def test_sample_bad_input(model, tmp_path, extra, message):
+    out = tmp_path / "x.npz"
+    result = run_main("sample", "--checkpoint", model, *extra, "--out", out)
+    assert result.returncode == 2
+    assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_missing_and_corrupt_checkpoints(tmp_path, model):
+    out = tmp_path / "x.npz"
+    result = run_main("sample", "--checkpoint", tmp_path / "nope.safetensors", "--action", "a", "--out", out)
+    assert result.returncode == 2 and "not found" in result.stderr
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(b"\x00garbage" * 10)
+    bad.with_suffix(".json").write_text(model.with_suffix(".json").read_text())
+    result = run_main("sample", "--checkpoint", bad, "--action", "class0", "--out", out)
+    assert result.returncode == 2 and "bad.safetensors" in result.stderr
+    (tmp_path / "bad.json").write_text("{not json")
+    result = run_main("sample", "--checkpoint", bad, "--action", "class0", "--out", out)
+    assert result.returncode == 2 and "not valid JSON" in result.stderr
+    (tmp_path / "bad.json").write_text(json.dumps({"format": "something-else"}))
+    result = run_main("sample", "--checkpoint", bad, "--action", "class0", "--out", out)
+    assert result.returncode == 2 and "field 'format'" in result.stderr
+    assert not out.exists()
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root can write anywhere")
+def test_unwritable_output(model, tmp_path):
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    result = run_main("sample", "--checkpoint", model, "--action", "class0", "--out", locked / "x.npz")
+    assert result.returncode == 2 and "not writable" in result.stderr
+
+
+def test_missing_output_folder(model, tmp_path):
+    result = run_main("sample", "--checkpoint", model, "--action", "class0",
+                      "--out", tmp_path / "no" / "x.npz")  # fmt: skip
+    assert result.returncode == 2 and "does not exist" in result.stderr
+
+
+def test_train_refuses_to_overwrite_and_requires_state_for_resume(tmp_path):
+    result = run_main("train", "--out", tmp_path / "run", "--resume")
+    assert result.returncode == 2 and "--resume" in result.stderr
