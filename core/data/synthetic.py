@@ -685,8 +685,9 @@ def _wave_arm(ctx: _Ctx, tr: _Track, side: int, t0: float, t1: float | None) -> 
     w = _ramp(t, t0, t0 + raise_s)
     if t1 is not None:
         w = w * (1.0 - _ramp(t, t1, t1 + raise_s))
-    osc = centre + swing * np.sin(2 * np.pi * freq * (t - t0)) * _ramp(t, t0 + 0.6 * raise_s,
-                                                                        t0 + raise_s)
+    osc = centre + swing * np.sin(2 * np.pi * freq * (t - t0)) * _ramp(
+        t, t0 + 0.6 * raise_s, t0 + raise_s
+    )
     pose = np.tile(np.array(up), (ctx.frames, 1))
     pose[:, 2] = -10.0
     pose[:, 3] = osc
@@ -836,7 +837,7 @@ def _bow(ctx: _Ctx) -> list[np.ndarray]:
 def _turn(ctx: _Ctx) -> list[np.ndarray]:
     tr = ctx.track()
     t = ctx.t
-    angle = ctx.sign() * min(ctx.amp * ctx.u(90, 180), 200.0)
+    angle = ctx.sign() * ctx.u(90, 180)
     t0 = ctx.u(0.05, 0.2) * ctx.dur
     t1 = ctx.dur - ctx.u(0.08, 0.2) * ctx.dur
     tr.yaw = angle * _DEG * _ramp(t, t0, t1)
@@ -1203,7 +1204,7 @@ def _brawl(ctx: _Ctx) -> list[np.ndarray]:
         tr.pelvis[:, 0] += 8 * _DEG
     punch_w = {(i, s): np.zeros(ctx.frames) for i in range(n) for s in (_LEFT, _RIGHT)}
     punch_at = {(i, s): np.full(ctx.frames, -1) for i in range(n) for s in (_LEFT, _RIGHT)}
-    for i, j, kind, start, peak, end, side in events:
+    for i, j, kind, start, peak, _, side in events:
         tr = tracks[i]
         if kind == "punch":
             w = _bump(t, peak - 0.12 / ctx.tempo, peak, peak + 0.05, peak + 0.25 / ctx.tempo)
@@ -1376,7 +1377,9 @@ def synthetic_clips(
     """
     names = actions_for(persons)
     if not isinstance(clips_per_action, (int, np.integer)) or clips_per_action < 0:
-        raise ValueError(f"clips_per_action must be a non-negative integer, got {clips_per_action!r}")
+        raise ValueError(
+            f"clips_per_action must be a non-negative integer, got {clips_per_action!r}"
+        )
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     clips: list[Motion] = []
