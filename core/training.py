@@ -216,7 +216,9 @@ class Trainer:
         return z, labels
 
     def _gradient_penalty(self, real, fake, labels) -> torch.Tensor:
-        alpha = torch.rand(real.shape[0], 1, 1, 1, 1, generator=self.noise).to(real.device)
+        # drawn for the global batch so every rank consumes the same random numbers
+        alpha = torch.rand(self.config.batch_size, 1, 1, 1, 1, generator=self.noise)
+        alpha = self._my_slice(alpha)
         mixed = (alpha * real + (1 - alpha) * fake).requires_grad_(True)
         score = self.discriminator(mixed, labels)
         (grad,) = torch.autograd.grad(score.sum(), mixed, create_graph=True)

@@ -76,7 +76,9 @@ def test_sample_bad_input(model, tmp_path, extra, message):
 
 def test_missing_and_corrupt_checkpoints(tmp_path, model):
     out = tmp_path / "x.npz"
-    result = run_main("sample", "--checkpoint", tmp_path / "nope.safetensors", "--action", "a", "--out", out)
+    result = run_main(
+        "sample", "--checkpoint", tmp_path / "nope.safetensors", "--action", "a", "--out", out
+    )
     assert result.returncode == 2 and "not found" in result.stderr
     bad = tmp_path / "bad.safetensors"
     bad.write_bytes(b"\x00garbage" * 10)
@@ -97,7 +99,9 @@ def test_unwritable_output(model, tmp_path):
     locked = tmp_path / "locked"
     locked.mkdir()
     locked.chmod(0o500)
-    result = run_main("sample", "--checkpoint", model, "--action", "class0", "--out", locked / "x.npz")
+    result = run_main(
+        "sample", "--checkpoint", model, "--action", "class0", "--out", locked / "x.npz"
+    )
     assert result.returncode == 2 and "not writable" in result.stderr
 
 
