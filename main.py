@@ -8,12 +8,15 @@ import sys
 
 def build_parser() -> argparse.ArgumentParser:
     from core.cli import add_subcommands
+    from viewers.cli import add_subcommands as add_rendering_subcommands
 
     parser = argparse.ArgumentParser(prog="main.py", description=__doc__)
     parser.add_argument("--screenshot", metavar="FILE.png", help="save a window screenshot, exit")
     parser.add_argument("--action", help="action shown at start-up")
     parser.add_argument("--persons", type=int, default=1, help="persons shown at start-up")
-    add_subcommands(parser.add_subparsers(dest="command", metavar="COMMAND"))
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    add_subcommands(sub)
+    add_rendering_subcommands(sub)
     return parser
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 from core.checkpoint import CheckpointError
 from core.motion import MotionFileError
 from core.prior import LengthScaleSpectrum
+from core.sampling import MotionSampler
 
 USAGE_ERROR = 2
 
@@ -65,14 +66,6 @@ def run_subcommand(args: argparse.Namespace) -> int:
         return USAGE_ERROR
 
 
-def load_sampler(checkpoint: str, persons: int | None):
-    from core.sampling import MotionSampler
-
-    if checkpoint == "default":
-        return MotionSampler.load_default(persons or 1)
-    return MotionSampler.load(checkpoint)
-
-
 def _check_writable(path: Path) -> None:
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
@@ -87,7 +80,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
         raise UsageError(f"{out}: output must be a .npz file")
     _check_writable(out)
     spectrum = LengthScaleSpectrum(*args.length_scales) if args.length_scales else None
-    sampler = load_sampler(args.checkpoint, args.persons)
+    sampler = MotionSampler.from_spec(args.checkpoint, args.persons)
     motion = sampler.sample(args.action, args.seed, spectrum, args.frames, args.persons)
     motion.save_npz(out)
     print(f"wrote {out}: {motion.num_persons} person(s), {motion.num_frames} frames, "
@@ -96,7 +89,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
 
 
 def cmd_actions(args: argparse.Namespace) -> int:
-    sampler = load_sampler(args.checkpoint, args.persons)
+    sampler = MotionSampler.from_spec(args.checkpoint, args.persons)
     for i, name in enumerate(sampler.class_names):
         print(f"{i}\t{name}")
     return 0

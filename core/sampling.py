@@ -82,6 +82,13 @@ class MotionSampler:
     def load_default(cls, persons: int = 1) -> MotionSampler:
         return cls.load(default_model_path(persons))
 
+    @classmethod
+    def from_spec(cls, checkpoint: str, persons: int | None = None) -> MotionSampler:
+        """``"default"`` (the embedded model for ``persons``) or a model file path."""
+        if checkpoint == "default":
+            return cls.load_default(persons or 1)
+        return cls.load(checkpoint)
+
     def action_index(self, action: str | int) -> int:
         if isinstance(action, int) or (isinstance(action, str) and action.isdigit()):
             index = int(action)

@@ -88,6 +88,9 @@ class SkeletonScene:
         lo, hi = joints.reshape(-1, 3).min(0), joints.reshape(-1, 3).max(0)
         # Camera distance: fits the whole clip (never closer than for a 2 m box).
         self._extent = float(max(np.linalg.norm(hi - lo), 2.0))
+        # The follow camera only needs to fit the group at one frame.
+        spans = joints.max(axis=(0, 2)) - joints.min(axis=(0, 2))  # (T, 3)
+        self._frame_extent = float(max(np.linalg.norm(spans, axis=-1).max(), 2.0))
 
         plotter.set_background(BACKGROUND)
         self._add_ground(lo, hi)
@@ -186,7 +189,7 @@ class SkeletonScene:
     def set_camera(self, preset: CameraPreset) -> None:
         """Aim at the group's centre from the front (+Z), side (+X), top (+Y) or, with
         ``"follow"``, from a raised front-right view that tracks the group every frame."""
-        d = 1.6 * self._extent
+        d = 1.6 * (self._frame_extent if preset == "follow" else self._extent)
         views = {
             "front": ((0.0, 0.0, d), (0.0, 1.0, 0.0)),
             "side": ((d, 0.0, 0.0), (0.0, 1.0, 0.0)),

@@ -1,0 +1,56 @@
+"""`montage` and `plot-training`: the figures the docs are made of."""
+
+import numpy as np
+import pytest
+from PIL import Image
+from toy_data import SMALL_D_WIDTHS, small_generator_config, toy_dataset
+
+from core.training import Trainer, TrainingConfig
+from main import main
+from viewers.montage import LABEL_WIDTH, montage, render_frames
+from viewers.training_plot import read_metrics
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    ds = toy_dataset(persons=2)
+    Trainer(ds, out, TrainingConfig(iterations=3, batch_size=4, log_every=1),
+            generator_config=small_generator_config(ds),
+            discriminator_widths=SMALL_D_WIDTHS).run()  # fmt: skip
+    return out
+
+
+def test_render_frames_differ_over_time(walking):
+    frames = render_frames(walking, frames=3, size=(120, 100))
+    assert [f.shape for f in frames] == [(100, 120, 3)] * 3
+    assert np.abs(frames[0].astype(int) - frames[2].astype(int)).sum() > 0
+    assert (frames[0] < 200).any()  # something darker than the white background is drawn
+
+
+def test_montage_layout(walking):
+    sheet = montage([("a", [walking]), ("b", [walking, walking])], frames=2, tile=50, gap=10)
+    assert sheet.size == (LABEL_WIDTH + 2 * (2 * 50 + 10), 2 * 50)
+
+
+def test_montage_command(run, tmp_path, capsys):
+    out = tmp_path / "m.png"
+    assert main(["montage", "--checkpoint", str(run / "model.safetensors"), "--persons", "2",
+                 "--frames", "2", "--out", str(out)]) == 0  # fmt: skip
+    with Image.open(out) as image:
+        assert image.height == 3 * 200  # one row per class
+
+
+def test_plot_training_command(run, tmp_path):
+    out = tmp_path / "curves.png"
+    assert main(["plot-training", f"toy={run}", "--out", str(out)]) == 0
+    with Image.open(out) as image:
+        assert image.width > 500
+    assert [r["iteration"] for r in read_metrics(run)] == [1, 2, 3]
+
+
+def test_plot_training_names_bad_line(tmp_path):
+    log = tmp_path / "metrics.jsonl"
+    log.write_text('{"iteration": 1}\nnot json\n')
+    with pytest.raises(ValueError, match=r"metrics.jsonl:2: not a JSON line"):
+        read_metrics(log)
