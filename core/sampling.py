@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch.nn.utils import parametrize
 
 from core.checkpoint import CheckpointError, load_model_files
 from core.models.generator import ActFormerGenerator, GeneratorConfig
@@ -42,11 +43,23 @@ def available_default_persons() -> list[int]:
     return [p for p, path in DEFAULT_MODELS.items() if path.exists()]
 
 
+def bake_spectral_norm(module: torch.nn.Module) -> torch.nn.Module:
+    """Replace spectral-norm parametrisations by their current (normalised) weights, in place.
+
+    For inference only: the output is unchanged and no per-call normalisation is computed.
+    """
+    module.eval()
+    for sub in module.modules():
+        if parametrize.is_parametrized(sub, "weight"):
+            parametrize.remove_parametrizations(sub, "weight", leave_parametrized=True)
+    return module
+
+
 class MotionSampler:
     """A loaded generator plus what is needed to produce `Motion` clips from it."""
 
     def __init__(self, generator: ActFormerGenerator, info: dict, source: str = "") -> None:
-        self.generator = generator.eval()
+        self.generator = bake_spectral_norm(generator).eval()
         self.info = info
         self.source = source
         self.class_names: tuple[str, ...] = tuple(info["class_names"])

@@ -144,3 +144,15 @@ def test_resume_rejects_other_model(tmp_path):
                     discriminator_widths=SMALL_D_WIDTHS)  # fmt: skip
     with pytest.raises(ValueError, match="generator config differs"):
         other.resume()
+
+
+def test_baked_sampler_matches_trained_generator(tmp_path):
+    trainer = make_trainer(tmp_path, iterations=1)
+    trainer.run()
+    sampler = MotionSampler.load(tmp_path / "model.safetensors")
+    z, labels = torch.randn(3, 16, 8), torch.tensor([0, 1, 2])
+    trainer.generator.eval()
+    with torch.no_grad():
+        expected = trainer.generator(z, labels)
+        assert torch.allclose(sampler.generator(z, labels), expected, atol=1e-6)
+    assert not any("parametrizations" in k for k in sampler.generator.state_dict())

@@ -19,6 +19,7 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plot-training", help="PNG of training curves from run folders")
     p.add_argument("runs", nargs="+", help="run folders or metrics.jsonl files (NAME=PATH ok)")
     p.add_argument("--window", type=int, default=10, help="moving-average window (log rows)")
+    p.add_argument("--until", type=int, default=None, help="last iteration to plot")
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_plot_training)
 
@@ -52,7 +53,10 @@ def cmd_plot_training(args: argparse.Namespace) -> int:
     runs = {}
     for spec in args.runs:
         name, _, path = spec.rpartition("=")
-        runs[name or Path(path).name] = read_metrics(path)
+        rows = read_metrics(path)
+        if args.until is not None:
+            rows = [r for r in rows if r["iteration"] <= args.until]
+        runs[name or Path(path).name] = rows
     plot_runs(runs, args.out, window=args.window)
     print(f"wrote {args.out}")
     return 0

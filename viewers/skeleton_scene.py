@@ -1,12 +1,15 @@
 """`SkeletonScene`: stick-figure rendering of a `Motion` in any pyvista plotter.
 
 Actors are built once; `SkeletonScene.set_frame` only moves points, so playback costs one
-small array copy per person and frame. The same code renders into an off-screen
-``pyvista.Plotter`` (tests, video export) and into the app's ``pyvistaqt.QtInteractor``.
+small array copy per person and frame. `SkeletonScene.set_motion` swaps in a new clip and
+reuses the actors when the person and bone layout is unchanged (live resampling). The same
+code renders into an off-screen ``pyvista.Plotter`` (tests, video export) and into the app's
+``pyvistaqt.QtInteractor``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -56,6 +59,8 @@ def side_colours(base: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 class _PersonActors:
     bones: pv.PolyData  # J points, one line cell per bone
     joints: pv.PolyData  # J points, one vertex cell per joint
+    bones_actor: object = None
+    joints_actor: object = None
 
 
 class SkeletonScene:
@@ -66,6 +71,9 @@ class SkeletonScene:
         motion: the clip; ``motion.joints`` is ``(P, T, J, 3)`` metres, Y up.
         camera: initial camera preset, one of `CAMERA_PRESETS`.
         bone_width / joint_size: line width and point size in pixels.
+        person_colours: ``"#RRGGBB"`` colour of person p is ``person_colours[p % len]``
+            (default `PERSON_COLOURS`); a grid of k samples of P persons passes P colours so
+            that the same role has the same colour in every sample.
     """
 
     def __init__(
@@ -76,6 +84,7 @@ class SkeletonScene:
         camera: CameraPreset = "front",
         bone_width: float = 6.0,
         joint_size: float = 11.0,
+        person_colours: Sequence[str] | None = None,
     ) -> None:
         if motion.num_frames == 0:
             raise ValueError("SkeletonScene: the motion has no frames")
@@ -84,6 +93,26 @@ class SkeletonScene:
         self.frame = 0
         self.camera_preset: CameraPreset = camera
         self._bone_width, self._joint_size = bone_width, joint_size
+        self.person_colours: tuple[str, ...] = tuple(person_colours or PERSON_COLOURS)
+        lo, hi = self._measure(motion)
+
+        plotter.set_background(BACKGROUND)
+        self.ground = pv.PolyData()
+        self._ground_key: tuple | None = None
+        self._set_ground(lo, hi)
+        self.plotter.add_mesh(
+            self.ground, style="wireframe", color=GRID_COLOUR, line_width=1, lighting=False
+        )
+        self.persons = [self._add_person(p) for p in range(motion.num_persons)]
+        self.caption = plotter.add_text(
+            self._caption_text(), position=(10, 10), font_size=12, color=TEXT_COLOUR
+        )
+        self.set_camera(camera)
+
+    # --- building (once per layout) -----------------------------------------------------
+
+    def _measure(self, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of the clip ``(lo, hi)``, each ``(3,)``; sets the camera distances."""
         joints = motion.joints  # (P, T, J, 3)
         lo, hi = joints.reshape(-1, 3).min(0), joints.reshape(-1, 3).max(0)
         # Camera distance: fits the whole clip (never closer than for a 2 m box).
@@ -91,23 +120,22 @@ class SkeletonScene:
         # The follow camera only needs to fit the group at one frame.
         spans = joints.max(axis=(0, 2)) - joints.min(axis=(0, 2))  # (T, 3)
         self._frame_extent = float(max(np.linalg.norm(spans, axis=-1).max(), 2.0))
+        return lo, hi
 
-        plotter.set_background(BACKGROUND)
-        self._add_ground(lo, hi)
-        self.persons = [self._add_person(p) for p in range(motion.num_persons)]
-        self.caption = plotter.add_text(
-            self._caption_text(), position=(10, 10), font_size=12, color=TEXT_COLOUR
-        )
-        self.set_camera(camera)
+    def _set_ground(self, lo: np.ndarray, hi: np.ndarray) -> None:
+        """A wireframe grid at y=0 with 0.5 m cells covering the clip's XZ footprint.
 
-    # --- building (once) ----------------------------------------------------------------
-
-    def _add_ground(self, lo: np.ndarray, hi: np.ndarray) -> None:
-        """A wireframe grid at y=0 with 0.5 m cells covering the clip's XZ footprint."""
-        centre_xz = (lo[[0, 2]] + hi[[0, 2]]) / 2
+        The grid is snapped to whole cells, so small changes of the clip leave it untouched;
+        otherwise the existing mesh is overwritten in place (its actor stays).
+        """
         size = float(np.ceil(max(hi[0] - lo[0], hi[2] - lo[2], 3.0) + 2.0))
+        centre_xz = np.round((lo[[0, 2]] + hi[[0, 2]]) / 2 / 0.5) * 0.5
+        key = (size, float(centre_xz[0]), float(centre_xz[1]))
+        if key == self._ground_key:
+            return
+        self._ground_key = key
         cells = int(size / 0.5)
-        self.ground = pv.Plane(
+        plane = pv.Plane(
             center=(centre_xz[0], 0.0, centre_xz[1]),
             direction=(0.0, 1.0, 0.0),
             i_size=size,
@@ -115,39 +143,93 @@ class SkeletonScene:
             i_resolution=cells,
             j_resolution=cells,
         )
-        self.plotter.add_mesh(
-            self.ground, style="wireframe", color=GRID_COLOUR, line_width=1, lighting=False
-        )
+        self.ground.copy_from(plane)
 
-    def _add_person(self, p: int) -> _PersonActors:
+    def _person_rgb(self, p: int) -> np.ndarray:
+        """``(J, 3)`` uint8 colour of each joint of person ``p`` (sides shaded apart)."""
         skeleton = self.motion.skeleton
-        centre, left, right = side_colours(PERSON_COLOURS[p % len(PERSON_COLOURS)])
+        centre, left, right = side_colours(self.person_colours[p % len(self.person_colours)])
         joint_rgb = np.tile(centre, (skeleton.num_joints, 1))
         joint_rgb[list(skeleton.left_joints)] = left
         joint_rgb[list(skeleton.right_joints)] = right
+        return joint_rgb
+
+    def _add_person(self, p: int) -> _PersonActors:
+        skeleton = self.motion.skeleton
+        joint_rgb = self._person_rgb(p)
         points = self.motion.joints[p, self.frame].copy()  # (J, 3)
 
         bones = pv.PolyData(points, lines=np.array([(2, c, q) for c, q in skeleton.bones]))
         # A bone takes the side of its child joint (the shoulder bone is left, the neck centre).
         bones.cell_data["rgb"] = joint_rgb[[c for c, _ in skeleton.bones]]
-        self.plotter.add_mesh(
+        bones_actor = self.plotter.add_mesh(
             bones, scalars="rgb", rgb=True, line_width=self._bone_width, render_lines_as_tubes=True
         )
 
         joints = pv.PolyData(points.copy())
         joints.point_data["rgb"] = joint_rgb
-        self.plotter.add_mesh(
+        joints_actor = self.plotter.add_mesh(
             joints,
             scalars="rgb",
             rgb=True,
             point_size=self._joint_size,
             render_points_as_spheres=True,
         )
-        return _PersonActors(bones, joints)
+        return _PersonActors(bones, joints, bones_actor, joints_actor)
 
     def _caption_text(self) -> str:
         action = self.motion.action or "unlabelled"
         return f"{action}    frame {self.frame + 1}/{self.motion.num_frames}"
+
+    # --- a new clip ---------------------------------------------------------------------
+
+    def can_reuse(self, motion: Motion) -> bool:
+        """Whether ``motion`` fits the current actors (same persons, joints and bones)."""
+        return (
+            motion.num_persons == self.motion.num_persons
+            and motion.skeleton.num_joints == self.motion.skeleton.num_joints
+            and motion.skeleton.bones == self.motion.skeleton.bones
+        )
+
+    def set_motion(
+        self,
+        motion: Motion,
+        *,
+        frame: int | None = None,
+        person_colours: Sequence[str] | None = None,
+        reset_camera: bool | None = None,
+        render: bool = True,
+    ) -> bool:
+        """Show ``motion`` instead of the current clip; returns whether actors were reused.
+
+        With the same persons and bones the existing meshes are updated in place (points,
+        colours, ground, caption); otherwise the person actors are replaced. ``frame``
+        defaults to the current frame, clamped to the new clip. ``reset_camera`` (default:
+        only when the actors were replaced) re-aims the camera preset at the new clip.
+        """
+        if motion.num_frames == 0:
+            raise ValueError("SkeletonScene: the motion has no frames")
+        reuse = self.can_reuse(motion)
+        colours = tuple(person_colours) if person_colours else self.person_colours
+        recolour = colours != self.person_colours or motion.skeleton != self.motion.skeleton
+        self.motion, self.person_colours = motion, colours
+        self.frame = min(self.frame if frame is None else frame, motion.num_frames - 1)
+        self._set_ground(*self._measure(motion))
+        if reuse:
+            if recolour:
+                for p, person in enumerate(self.persons):
+                    rgb = self._person_rgb(p)
+                    person.bones.cell_data["rgb"] = rgb[[c for c, _ in motion.skeleton.bones]]
+                    person.joints.point_data["rgb"] = rgb
+        else:
+            for person in self.persons:
+                self.plotter.remove_actor(person.bones_actor, render=False)
+                self.plotter.remove_actor(person.joints_actor, render=False)
+            self.persons = [self._add_person(p) for p in range(motion.num_persons)]
+        if reset_camera if reset_camera is not None else not reuse:
+            self.set_camera(self.camera_preset, render=False)
+        self.set_frame(self.frame, render=render)
+        return reuse
 
     # --- per frame ----------------------------------------------------------------------
 
@@ -186,7 +268,7 @@ class SkeletonScene:
         camera.up = up
         self.plotter.reset_camera_clipping_range()
 
-    def set_camera(self, preset: CameraPreset) -> None:
+    def set_camera(self, preset: CameraPreset, *, render: bool = True) -> None:
         """Aim at the group's centre from the front (+Z), side (+X), top (+Y) or, with
         ``"follow"``, from a raised front-right view that tracks the group every frame."""
         d = 1.6 * (self._frame_extent if preset == "follow" else self._extent)
@@ -201,4 +283,5 @@ class SkeletonScene:
         self.camera_preset = preset
         offset, up = views[preset]
         self._aim(self._group_centre(), np.array(offset), up)
-        self.plotter.render()
+        if render:
+            self.plotter.render()

@@ -1,0 +1,288 @@
+"""`Motion` → BVH: one file per person, all persons in one shared world frame.
+
+Joint positions are turned into a rest skeleton plus per-frame joint rotations:
+
+* Rest skeleton: each bone's length is its mean length over the clip (per person); its
+  offset direction is the bone's direction in the first frame where it has a length
+  (normally frame 0). The rest pose is therefore the first frame's pose with mean bone
+  lengths, and frame 0's rotations are close to the identity. The root ``OFFSET`` is zero;
+  its world position goes into the root's position channels every frame.
+* Rotations, joint by joint from the root outwards (each in its parent's frame):
+  - a joint whose child bones span a plane or more in the rest pose (a pelvis with two
+    hips and a spine, a chest with a neck and two shoulders) gets the rotation that best
+    takes all its rest child offsets to its current child bones, a least-squares (Kabsch)
+    fit; that rotation is exact for skeleton-derived motion;
+  - a joint with one child bone (or collinear ones) gets the swing, the smallest rotation
+    taking the rest bone direction to the current one in the parent's frame: zero twist
+    relative to its parent, which varies continuously with the bone direction (the one
+    singular case is a bone pointing exactly opposite to its rest direction relative to its
+    parent; there a half turn about a fixed perpendicular axis is used);
+  - a leaf joint keeps its parent's orientation (identity local rotation).
+* Euler angles: ``rotation_order`` (``"ZXY"`` by default, any permutation of XYZ) for every
+  joint; ``CHANNELS 6 Xposition Yposition Zposition <rotations>`` on the root and
+  ``CHANNELS 3 <rotations>`` elsewhere; ``R = R_first @ R_second @ R_third`` as BVH readers
+  compose them (see `core.data.bvh`). Angles are unwrapped along time so channels do not
+  jump by 360°.
+* Leaves end with an ``End Site`` a quarter of their bone's length beyond them (Blender's
+  importer needs a non-zero bone tail).
+* Units: ``unit_scale`` metres per file unit (1.0: metres; 0.01: centimetres).
+* Names: whitespace in joint names becomes ``_`` (BVH names are single words).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+from core.atomic import atomic_path
+from core.data.bvh import matrix_to_euler
+from core.motion import Motion
+from core.skeleton import Skeleton
+
+ROTATION_ORDERS = ("ZXY", "XYZ", "XZY", "YXZ", "YZX", "ZYX")
+_EPS = 1e-9
+_END_SITE_FRACTION = 0.25
+
+
+def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors and a mask of the (near-)zero ones."""
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    small = n[..., 0] < _EPS
+    return v / np.where(small[..., None], 1.0, n), small
+
+
+def _swing(a: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Smallest rotations taking the unit vector ``a (3,)`` to unit vectors ``u (T, 3)``."""
+    k = np.cross(a, u)
+    c = u @ a
+    kx = np.zeros(u.shape[:-1] + (3, 3))
+    kx[..., 0, 1], kx[..., 0, 2] = -k[..., 2], k[..., 1]
+    kx[..., 1, 0], kx[..., 1, 2] = k[..., 2], -k[..., 0]
+    kx[..., 2, 0], kx[..., 2, 1] = -k[..., 1], k[..., 0]
+    opposite = c < -1.0 + 1e-9
+    denom = np.where(opposite, 1.0, 1.0 + c)
+    r = np.eye(3) + kx + (kx @ kx) / denom[..., None, None]
+    if np.any(opposite):  # half turn about a fixed axis perpendicular to a
+        helper = np.eye(3)[int(np.argmin(np.abs(a)))]
+        n, _ = _unit(np.cross(a, helper))
+        r[opposite] = 2.0 * np.outer(n, n) - np.eye(3)
+    return r
+
+
+def _kabsch(rest: np.ndarray, current: np.ndarray) -> np.ndarray:
+    """Rotations ``R (T, 3, 3)`` minimising ``Σ_c |R rest_c - current_c|²``.
+
+    Args:
+        rest: ``(C, 3)`` rest child offsets; current: ``(T, C, 3)`` current child bones.
+    """
+    m = np.einsum("tci,cj->tij", current, rest)
+    u, _, vt = np.linalg.svd(m)
+    d = np.sign(np.linalg.det(u @ vt))
+    d = np.where(d == 0, 1.0, d)
+    u = u.copy()
+    u[..., :, 2] *= d[..., None]
+    return u @ vt
+
+
+def solve_rotations(joints: np.ndarray, skeleton: Skeleton):
+    """Rest offsets and local rotations that reproduce one person's joint positions.
+
+    Args:
+        joints: ``(T, J, 3)`` positions.
+    Returns:
+        ``(offsets (J, 3), local_rotations (T, J, 3, 3), root_positions (T, 3))``; offsets
+        are relative to each joint's parent (the root's is zero), in the units of
+        ``joints``.
+    """
+    x = np.asarray(joints, dtype=np.float64)
+    frames, count = x.shape[0], skeleton.num_joints
+    parents = skeleton.parents
+    children: list[list[int]] = [[] for _ in range(count)]
+    for j, p in enumerate(parents):
+        if p >= 0:
+            children[p].append(j)
+    bones = np.zeros_like(x)
+    for j, p in enumerate(parents):
+        if p >= 0:
+            bones[:, j] = x[:, j] - x[:, p]
+    lengths = np.linalg.norm(bones, axis=-1)  # (T, J)
+    mean_len = lengths.mean(axis=0) if frames else np.zeros(count)
+    offsets = np.zeros((count, 3))
+    for j in range(1, count):
+        nonzero = np.flatnonzero(lengths[:, j] > _EPS)
+        if mean_len[j] > _EPS and nonzero.size:
+            f = nonzero[0]
+            offsets[j] = bones[f, j] / lengths[f, j] * mean_len[j]
+    eye = np.broadcast_to(np.eye(3), (frames, 3, 3))
+    world: list[np.ndarray | None] = [None] * count
+    local = np.empty((frames, count, 3, 3))
+    for j in skeleton.topological_order:
+        parent_world = eye if parents[j] < 0 else world[parents[j]]
+        kids = [c for c in children[j] if mean_len[c] > _EPS]
+        if not kids:
+            rot = eye
+        else:
+            rest = offsets[kids]  # (C, 3)
+            current = np.einsum("tji,tcj->tci", parent_world, bones[:, kids])  # parent frame
+            sv = np.linalg.svd(rest, compute_uv=False)
+            if len(kids) >= 2 and sv[1] > 0.05 * sv[0]:
+                rot = _kabsch(rest, current)
+            else:
+                aim = int(np.argmax(mean_len[kids]))
+                a, _ = _unit(rest[aim])
+                u, small = _unit(current[:, aim])
+                u[small] = a
+                rot = _swing(a, u)
+        local[:, j] = rot
+        world[j] = parent_world @ rot
+    return offsets, local, x[:, 0].copy()
+
+
+def _dfs_order(skeleton: Skeleton) -> list[tuple[int, int]]:
+    """``(joint, depth)`` in depth-first order, children by index."""
+    children: list[list[int]] = [[] for _ in range(skeleton.num_joints)]
+    for j, p in enumerate(skeleton.parents):
+        if p >= 0:
+            children[p].append(j)
+    out, stack = [], [(0, 0)]
+    while stack:
+        j, d = stack.pop()
+        out.append((j, d))
+        stack.extend((c, d + 1) for c in reversed(children[j]))
+    return out
+
+
+def _bvh_names(skeleton: Skeleton) -> list[str]:
+    names, seen = [], set()
+    for i, n in enumerate(skeleton.joint_names):
+        name = re.sub(r"\s+", "_", n.strip()) or f"joint{i}"
+        base, k = name, 1
+        while name in seen:
+            k += 1
+            name = f"{base}_{k}"
+        seen.add(name)
+        names.append(name)
+    return names
+
+
+def _fmt(v: float) -> str:
+    s = f"{v:.6f}"
+    return "0.000000" if s == "-0.000000" else s
+
+
+def bvh_text(
+    joints: np.ndarray,
+    skeleton: Skeleton,
+    fps: float,
+    rotation_order: str = "ZXY",
+    unit_scale: float = 1.0,
+) -> str:
+    """One person's ``(T, J, 3)`` positions (metres) → BVH text (see the module notes)."""
+    order = rotation_order.upper()
+    if order not in ROTATION_ORDERS:
+        raise ValueError(
+            f"rotation order must be one of {', '.join(ROTATION_ORDERS)}, got {rotation_order!r}"
+        )
+    if not (math.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number, got {fps!r}")
+    if not (math.isfinite(unit_scale) and unit_scale > 0):
+        raise ValueError(f"unit_scale must be a positive number, got {unit_scale!r}")
+    x = np.asarray(joints, dtype=np.float64) / unit_scale
+    if x.ndim != 3 or x.shape[1:] != (skeleton.num_joints, 3) or x.shape[0] == 0:
+        raise ValueError(
+            f"expected joints of shape (frames ≥ 1, {skeleton.num_joints}, 3), got {x.shape}"
+        )
+    if not np.isfinite(x).all():
+        raise ValueError("joint positions contain NaN or infinite values")
+    offsets, local, root = solve_rotations(x, skeleton)
+    angles = matrix_to_euler(local, order)  # (T, J, 3) degrees
+    angles = np.degrees(np.unwrap(np.radians(angles), axis=0))
+    names = _bvh_names(skeleton)
+    rot_channels = " ".join(f"{a}rotation" for a in order)
+    has_children = [False] * skeleton.num_joints
+    for p in skeleton.parents:
+        if p >= 0:
+            has_children[p] = True
+
+    lines = ["HIERARCHY"]
+    dfs = _dfs_order(skeleton)
+    open_depths: list[int] = []
+    for j, depth in dfs:
+        while open_depths and open_depths[-1] >= depth:
+            d = open_depths.pop()
+            lines.append("\t" * d + "}")
+        ind = "\t" * depth
+        if j == 0:
+            lines += [f"ROOT {names[j]}", "{", "\tOFFSET 0.000000 0.000000 0.000000",
+                      f"\tCHANNELS 6 Xposition Yposition Zposition {rot_channels}"]  # fmt: skip
+        else:
+            o = offsets[j]
+            lines += [f"{ind}JOINT {names[j]}", f"{ind}{{",
+                      f"{ind}\tOFFSET {_fmt(o[0])} {_fmt(o[1])} {_fmt(o[2])}",
+                      f"{ind}\tCHANNELS 3 {rot_channels}"]  # fmt: skip
+        if not has_children[j]:
+            end = _end_site_offset(offsets[j], x)
+            lines += [f"{ind}\tEnd Site", f"{ind}\t{{",
+                      f"{ind}\t\tOFFSET {_fmt(end[0])} {_fmt(end[1])} {_fmt(end[2])}",
+                      f"{ind}\t}}"]  # fmt: skip
+        open_depths.append(depth)
+    while open_depths:
+        lines.append("\t" * open_depths.pop() + "}")
+    frames = x.shape[0]
+    lines += ["MOTION", f"Frames: {frames}", f"Frame Time: {1.0 / fps:.8f}"]
+    columns = [root] + [angles[:, j] for j, _ in dfs]
+    table = np.concatenate(columns, axis=1)
+    table[np.abs(table) < 5e-7] = 0.0  # no "-0.000000"
+    buf = io.StringIO()
+    np.savetxt(buf, table, fmt="%.6f", delimiter=" ")
+    return "\n".join(lines) + "\n" + buf.getvalue()
+
+
+def _end_site_offset(offset: np.ndarray, x: np.ndarray) -> np.ndarray:
+    length = float(np.linalg.norm(offset))
+    if length > _EPS:
+        return offset * _END_SITE_FRACTION
+    extent = float(np.ptp(x[0], axis=0).max()) if x.size else 0.0
+    return np.array([0.0, max(extent, 1.0) * 0.01, 0.0])
+
+
+def bvh_paths(path: str | os.PathLike, persons: int) -> list[Path]:
+    """The files `save_bvh` writes: ``path`` itself for one person, else ``stem_p0.bvh`` ..."""
+    path = Path(path)
+    if persons == 1:
+        return [path]
+    return [path.with_name(f"{path.stem}_p{i}{path.suffix}") for i in range(persons)]
+
+
+def save_bvh(
+    motion: Motion,
+    path: str | os.PathLike,
+    rotation_order: str = "ZXY",
+    unit_scale: float = 1.0,
+) -> list[Path]:
+    """Write ``motion`` as BVH, one file per person (see `bvh_paths`), atomically.
+
+    All files are written before any is put in place; on an error none is.
+
+    Returns:
+        the paths written.
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".bvh":
+        raise ValueError(f"{path}: a BVH file name must end in .bvh")
+    texts = [
+        bvh_text(motion.joints[p], motion.skeleton, motion.fps, rotation_order, unit_scale)
+        for p in range(motion.num_persons)
+    ]
+    targets = bvh_paths(path, motion.num_persons)
+    with contextlib.ExitStack() as stack:
+        for target, text in zip(targets, texts, strict=True):
+            tmp = stack.enter_context(atomic_path(target))
+            tmp.write_text(text, encoding="utf-8")
+    return targets
