@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from core.checkpoint import CheckpointError
+from core.convert import add_convert_subcommand
 from core.motion import MotionFileError
 from core.prior import LengthScaleSpectrum
 from core.sampling import MotionSampler
@@ -56,6 +57,8 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     a.add_argument("--checkpoint", default="default")
     a.add_argument("--persons", type=int, default=1, help="which default model (with 'default')")
     a.set_defaults(func=cmd_actions)
+
+    add_convert_subcommand(sub)
 
 
 def run_subcommand(args: argparse.Namespace) -> int:
