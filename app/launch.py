@@ -1,26 +1,58 @@
-"""Start the app from ``main.py``: pick the embedded default model and open the window."""
+"""Start the app from ``main.py``: choose the model and action, open the window.
+
+Without ``--action`` and with the default ``--persons 1``, the last session's model and
+action come back from the settings (a remembered model that no longer loads falls back to
+the default model, with a note on stderr). A ``--screenshot`` run always starts from the
+arguments alone and leaves the settings untouched.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
+from app.generation import limit_sampling_threads
 from app.main_window import run_app
-from core.motion import Motion
-from core.sampling import MotionSampler, SamplingError
+from app.models import ModelLoadError, default_source, load_model
+from app.settings import LabSettings, user_settings
+from app.state import AppState
+from core.sampling import SamplingError
+
+_DEFAULT_PERSONS = 1  # main.py's default for --persons
+
+
+def _restore_session(args: argparse.Namespace, settings: LabSettings) -> bool:
+    return (
+        args.screenshot is None
+        and args.action is None
+        and args.persons == _DEFAULT_PERSONS
+        and bool(settings.model_source)
+    )
 
 
 def launch(args: argparse.Namespace) -> int:
-    """Open the window on a sample of the default model for ``args.persons``."""
+    """Open the window on the default model for ``args.persons`` (or the last session's)."""
+    limit_sampling_threads()
+    settings = LabSettings(None if args.screenshot is not None else user_settings())
+    source, action = default_source(args.persons), args.action
+    sampler = None
+    if _restore_session(args, settings):
+        try:
+            sampler = load_model(settings.model_source)
+            source = settings.model_source
+            action = settings.action if settings.action in sampler.class_names else None
+        except ModelLoadError as exc:
+            print(f"note: last model not loaded, using the default: {exc}", file=sys.stderr)
     try:
-        sampler = MotionSampler.load_default(args.persons)
-        action = args.action or sampler.class_names[0]
+        if sampler is None:
+            sampler = load_model(source)
+        action = action or sampler.class_names[0]
         sampler.action_index(action)  # fail early with the list of known actions
-    except (SamplingError, ValueError) as exc:
+    except (ModelLoadError, SamplingError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
-    def make_motion() -> Motion:
-        return sampler.sample(action, seed=0)
-
-    return run_app(sys.argv[:1], make_motion, screenshot=args.screenshot)
+    state = AppState()
+    state.set_model(sampler, source)
+    state.set_action(sampler.class_names[sampler.action_index(action)])
+    return run_app(sys.argv[:1], screenshot=args.screenshot, state=state, settings=settings)

@@ -1,4 +1,10 @@
-"""The main window: a VTK viewport that loops a `Motion`, with play/pause and a frame slider."""
+"""The lab window: viewport and playback bar, generation panel in a dock, menus, status bar.
+
+`MainWindow` only wires parts that each own one job: `AppState` (the evented model),
+`ClipGenerator` (live resampling off the GUI thread), `PlaybackClock` (wall-time playback),
+`Viewport` (the VTK view), `GenerationPanel` and `PlaybackBar` (the controls). Further
+docks (training, comparison) and export formats plug in the same way.
+"""
 
 from __future__ import annotations
 
@@ -7,123 +13,288 @@ from collections.abc import Callable
 from pathlib import Path
 
 from PySide6.QtCore import Qt, QTimer
+from PySide6.QtGui import QAction, QKeySequence
 from PySide6.QtWidgets import (
     QApplication,
-    QComboBox,
-    QHBoxLayout,
+    QDockWidget,
+    QFileDialog,
     QLabel,
     QMainWindow,
-    QPushButton,
-    QSlider,
+    QScrollArea,
     QVBoxLayout,
     QWidget,
 )
 
-# pyvistaqt reaches Qt through qtpy: make sure it picks the binding this app uses.
-os.environ.setdefault("QT_API", "pyside6")
-from pyvistaqt import QtInteractor  # noqa: E402
-
-from core.motion import Motion  # noqa: E402
-from viewers.skeleton_scene import CAMERA_PRESETS, SkeletonScene  # noqa: E402
+from app.dialogs import ShortcutsDialog
+from app.errors import ErrorReporter, message_box_reporter
+from app.export import MotionWriter, bvh_writer, export_motions
+from app.generation import ClipGenerator
+from app.models import display_name
+from app.panels.generation import GenerationPanel, PathChooser
+from app.panels.playback import PlaybackBar
+from app.playback import PlaybackClock
+from app.settings import APPLICATION, ORGANISATION, LabSettings, user_settings
+from app.state import AppState, Clip
+from app.viewport import Viewport
+from core.motion import Motion
 
 # How long to wait for the viewport's first frame before taking a screenshot anyway.
 _SCREENSHOT_FALLBACK_MS = 5000
 
+ExportPathChooser = Callable[[str, str], str | None]  # (format, suggested path) -> path
+
+# (key, what it does, AppState method name): the Playback menu and the Help dialog.
+SHORTCUTS: tuple[tuple[str, str, str], ...] = (
+    ("Space", "Play / pause", "toggle_playing"),
+    ("Left", "Step back one frame", "step_back"),
+    ("Right", "Step forward one frame", "step_forward"),
+    ("Home", "First frame", "first_frame"),
+    ("End", "Last frame", "last_frame"),
+)
+
 
 class MainWindow(QMainWindow):
-    """Plays the motion returned by ``motion_provider()`` in a loop at the motion's fps.
+    """The ActFormer Lab window over an `AppState`.
 
-    Playback runs from a `QTimer` in the Qt event loop, so the window stays responsive.
+    Args:
+        state: the model; a new empty `AppState` if None. With a sampler and no clip, the
+            first clip is sampled before the window opens.
+        settings: what is remembered between sessions (in memory if None).
+        report_error: shows failures (default: a `QMessageBox`); tests record them.
+        ask_model_path / ask_export_path: file choosers (default: `QFileDialog`).
+        threaded: resample on a worker thread (False: on the GUI thread, for tests).
+        manual_clock: playback advances only through ``clock.advance(ms)`` (tests).
     """
 
-    def __init__(self, motion_provider: Callable[[], Motion], parent: QWidget | None = None):
+    def __init__(
+        self,
+        state: AppState | None = None,
+        *,
+        settings: LabSettings | None = None,
+        report_error: ErrorReporter | None = None,
+        ask_model_path: PathChooser | None = None,
+        ask_export_path: ExportPathChooser | None = None,
+        threaded: bool = True,
+        manual_clock: bool = False,
+        parent: QWidget | None = None,
+    ) -> None:
         super().__init__(parent)
-        self.setWindowTitle("ActFormer Lab")
-        self.resize(1024, 768)
-        self.motion_provider = motion_provider
+        self.setWindowTitle(APPLICATION)
+        self.resize(1280, 800)
+        self.state = state if state is not None else AppState(self)
+        self.settings = settings if settings is not None else LabSettings()
+        self.report_error = report_error or message_box_reporter(self)
+        self.ask_export_path = ask_export_path or self._ask_export_path
+
+        self.generator = ClipGenerator(self.state, threaded=threaded, parent=self)
+        self.clock = PlaybackClock(self.state, self, manual=manual_clock)
 
         central = QWidget(self)
         layout = QVBoxLayout(central)
-        self.viewport = QtInteractor(central, auto_update=False)
+        layout.setContentsMargins(0, 0, 0, 0)
+        self.viewport = Viewport(self.state, central)
+        self.playback_bar = PlaybackBar(self.state, central)
+        self.playback_bar.camera_chosen.connect(self.viewport.set_camera)
         layout.addWidget(self.viewport, stretch=1)
-
-        controls = QHBoxLayout()
-        self.play_button = QPushButton("Pause", central)
-        self.play_button.setCheckable(True)
-        self.play_button.setChecked(True)
-        self.play_button.toggled.connect(self.set_playing)
-        self.slider = QSlider(Qt.Orientation.Horizontal, central)
-        self.slider.valueChanged.connect(self._show_frame)
-        self.frame_label = QLabel(central)
-        self.camera_box = QComboBox(central)
-        self.camera_box.addItems(CAMERA_PRESETS)
-        self.camera_box.currentTextChanged.connect(self._set_camera)
-        controls.addWidget(self.play_button)
-        controls.addWidget(self.slider, stretch=1)
-        controls.addWidget(self.frame_label)
-        controls.addWidget(QLabel("Camera", central))
-        controls.addWidget(self.camera_box)
-        layout.addLayout(controls)
+        layout.addWidget(self.playback_bar)
         self.setCentralWidget(central)
 
-        self.timer = QTimer(self)
-        self.timer.setTimerType(Qt.TimerType.PreciseTimer)
-        self.timer.timeout.connect(self._advance)
-
-        self.scene: SkeletonScene | None = None
-        self.set_motion(motion_provider())
-        self.set_playing(True)
-
-    # --- state --------------------------------------------------------------------------
-
-    @property
-    def frame(self) -> int:
-        return self.slider.value()
-
-    @property
-    def playing(self) -> bool:
-        return self.timer.isActive()
-
-    def set_motion(self, motion: Motion) -> None:
-        """Show a new clip from its first frame (the viewport's actors are rebuilt)."""
-        self.viewport.clear()
-        self.scene = SkeletonScene(
-            self.viewport, motion, camera=self.camera_box.currentText() or "front"
+        self.generation_panel = GenerationPanel(
+            self.state, self.settings, self.report_error, ask_model_path, self
         )
-        self.timer.setInterval(max(1, round(1000.0 / motion.fps)))
-        self.slider.blockSignals(True)
-        self.slider.setRange(0, motion.num_frames - 1)
-        self.slider.setValue(0)
-        self.slider.blockSignals(False)
-        self._show_frame(0)
+        self.generation_dock = self._add_dock("Generation", self.generation_panel)
 
-    def set_playing(self, playing: bool) -> None:
-        if playing:
-            self.timer.start()
+        self._build_menus()
+        self._build_status_bar()
+        self.generator.generated.connect(self._on_generated)
+        self.generator.failed.connect(lambda reason: self.report_error("Sampling failed", reason))
+        self.state.model_changed.connect(self._show_status)
+        self.state.seed_changed.connect(self._show_status)
+        self.state.clip_changed.connect(self._on_clip)
+
+        self._restore_window()
+        if self.state.sampler is not None and self.state.clip is None:
+            self.generator.generate_here()  # the window opens on a clip, not a blank view
+        self._show_status()
+
+    # --- building -----------------------------------------------------------------------
+
+    def _add_dock(self, title: str, panel: QWidget) -> QDockWidget:
+        dock = QDockWidget(title, self)
+        dock.setObjectName(f"{title.lower()}_dock")  # saveState() keys docks by name
+        scroll = QScrollArea(dock)
+        scroll.setWidgetResizable(True)
+        scroll.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        scroll.setMinimumWidth(panel.sizeHint().width() + 24)
+        scroll.setWidget(panel)
+        dock.setWidget(scroll)
+        self.addDockWidget(Qt.DockWidgetArea.LeftDockWidgetArea, dock)
+        return dock
+
+    def _build_menus(self) -> None:
+        menus = self.menuBar()
+        file_menu = menus.addMenu("&File")
+        file_menu.setToolTipsVisible(True)
+        self.open_model_action = file_menu.addAction("&Open model…")
+        self.open_model_action.setShortcut(QKeySequence.StandardKey.Open)
+        self.open_model_action.triggered.connect(self.open_model_dialog)
+        file_menu.addSeparator()
+        self.export_npz_action = file_menu.addAction("&Export motion (NPZ)…")
+        self.export_npz_action.setShortcut(QKeySequence("Ctrl+E"))
+        self.export_npz_action.triggered.connect(lambda: self.export_current("npz"))
+        self.export_bvh_action = file_menu.addAction("Export motion (&BVH)…")
+        self._bvh_writer, reason = bvh_writer()
+        self.export_bvh_action.setToolTip(reason or "Write the current sample(s) as BVH")
+        self.export_bvh_action.triggered.connect(lambda: self.export_current("bvh"))
+        file_menu.addSeparator()
+        quit_action = file_menu.addAction("&Quit")
+        quit_action.setShortcut(QKeySequence.StandardKey.Quit)
+        quit_action.triggered.connect(self.close)
+
+        view_menu = menus.addMenu("&View")
+        view_menu.addAction(self.generation_dock.toggleViewAction())
+
+        playback_menu = menus.addMenu("&Playback")
+        self.shortcut_actions: dict[str, QAction] = {}
+        handlers = {
+            "toggle_playing": self.state.toggle_playing,
+            "step_back": lambda: self.state.step(-1),
+            "step_forward": lambda: self.state.step(1),
+            "first_frame": self.state.first_frame,
+            "last_frame": self.state.last_frame,
+        }
+        for key, text, name in SHORTCUTS:
+            action = QAction(text, self)
+            action.setShortcut(QKeySequence(key))
+            action.setShortcutContext(Qt.ShortcutContext.WindowShortcut)
+            action.triggered.connect(handlers[name])
+            playback_menu.addAction(action)
+            self.addAction(action)  # works while the menu bar is hidden, too
+            self.shortcut_actions[name] = action
+
+        help_menu = menus.addMenu("&Help")
+        self.shortcuts_help_action = help_menu.addAction("&Shortcuts…")
+        self.shortcuts_help_action.triggered.connect(self.show_shortcuts)
+        self.shortcuts_dialog: ShortcutsDialog | None = None
+        self._update_export_actions()
+
+    def _build_status_bar(self) -> None:
+        bar = self.statusBar()
+        self.model_label = QLabel(self)
+        self.seed_label = QLabel(self)
+        self.timing_label = QLabel(self)
+        for label in (self.model_label, self.seed_label, self.timing_label):
+            bar.addPermanentWidget(label)
+
+    # --- state → window -----------------------------------------------------------------
+
+    def _on_clip(self, _clip: Clip) -> None:
+        self._update_export_actions()
+
+    def _on_generated(self, clip: Clip) -> None:
+        if clip.generation_ms is not None:
+            self.timing_label.setText(f"generated in {clip.generation_ms:.0f} ms")
+        self._show_status()
+
+    def _show_status(self, *_args) -> None:
+        state = self.state
+        if state.sampler is None:
+            self.model_label.setText("no model")
+            self.seed_label.setText("")
         else:
-            self.timer.stop()
-        self.play_button.blockSignals(True)
-        self.play_button.setChecked(playing)
-        self.play_button.blockSignals(False)
-        self.play_button.setText("Pause" if playing else "Play")
+            self.model_label.setText(f"model: {display_name(state.model_source)}")
+            seeds = f"{state.seed}…{state.seed + state.grid_count - 1}"
+            self.seed_label.setText(f"seed {seeds if state.grid_count > 1 else state.seed}")
+            self.setWindowTitle(f"{APPLICATION} — {display_name(state.model_source)}")
 
-    # --- slots --------------------------------------------------------------------------
+    def _update_export_actions(self) -> None:
+        has_clip = self.state.clip is not None
+        self.export_npz_action.setEnabled(has_clip)
+        self.export_bvh_action.setEnabled(has_clip and self._bvh_writer is not None)
 
-    def _advance(self) -> None:
-        self.slider.setValue((self.slider.value() + 1) % (self.slider.maximum() + 1))
+    # --- commands -----------------------------------------------------------------------
 
-    def _show_frame(self, i: int) -> None:
-        assert self.scene is not None
-        self.scene.set_frame(i)
-        self.frame_label.setText(f"{i + 1:>4}/{self.scene.num_frames}")
+    def show_motion(self, motion: Motion) -> None:
+        """Show a fixed clip (not sampled): playback works, the generation panel idles."""
+        self.state.set_clip(Clip.from_motion(motion))
 
-    def _set_camera(self, preset: str) -> None:
-        if self.scene is not None:
-            self.scene.set_camera(preset)
+    def open_model_dialog(self) -> None:
+        path = self.generation_panel.ask_model_path()
+        if path:
+            self.generation_panel.open_model(path)
+
+    def show_shortcuts(self) -> ShortcutsDialog:
+        if self.shortcuts_dialog is None:
+            rows = [(key, text) for key, text, _ in SHORTCUTS]
+            self.shortcuts_dialog = ShortcutsDialog(rows, self)
+        self.shortcuts_dialog.show()
+        self.shortcuts_dialog.raise_()
+        return self.shortcuts_dialog
+
+    def suggested_export_path(self, fmt: str) -> str:
+        folder = self.settings.export_folder or str(Path.home())
+        state = self.state
+        name = f"{state.action or 'motion'}-seed{state.seed}".replace(" ", "_")
+        return str(Path(folder) / f"{name}.{fmt}")
+
+    def _ask_export_path(self, fmt: str, suggested: str) -> str | None:
+        filters = {"npz": "Motion files (*.npz)", "bvh": "BVH files (*.bvh)"}
+        path, _ = QFileDialog.getSaveFileName(self, "Export motion", suggested, filters[fmt])
+        return path or None
+
+    def export_current(self, fmt: str = "npz") -> list[Path]:
+        """Ask for a path and write the clip's sample(s); errors are reported, not raised."""
+        clip = self.state.clip
+        if clip is None:
+            return []
+        writer: MotionWriter | None = None
+        if fmt == "bvh":
+            if self._bvh_writer is None:
+                self.report_error("Export failed", self.export_bvh_action.toolTip())
+                return []
+            writer = self._bvh_writer
+        path = self.ask_export_path(fmt, self.suggested_export_path(fmt))
+        if not path:
+            return []
+        if not Path(path).suffix:
+            path = f"{path}.{fmt}"
+        try:
+            written = export_motions(clip.samples, path, writer)
+        except Exception as exc:  # noqa: BLE001 - any failure is reported; the app goes on
+            self.report_error("Export failed", f"{path}: {exc}")
+            return []
+        self.settings.export_folder = str(Path(path).parent)
+        self.statusBar().showMessage(
+            f"exported {len(written)} file(s) to {Path(path).parent}", 5000
+        )
+        return written
+
+    # --- settings -----------------------------------------------------------------------
+
+    def _restore_window(self) -> None:
+        geometry = self.settings.window_geometry()
+        if geometry is not None:
+            self.restoreGeometry(geometry)
+        window_state = self.settings.window_state()
+        if window_state is not None:
+            self.restoreState(window_state)
+
+    def save_settings(self) -> None:
+        state = self.state
+        if state.sampler is not None:
+            self.settings.model_source = state.model_source
+            self.settings.persons = state.persons
+            self.settings.action = state.action
+        self.settings.save_window(self.saveGeometry(), self.saveState())
+        self.settings.sync()
 
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt override
-        self.timer.stop()
-        self.viewport.close()  # frees the VTK render window while its GL context exists
+        self.save_settings()
+        self.clock.stop()
+        self.generator.close()
+        self.viewport.close_plotter()  # frees the VTK render window while its GL context exists
+        if self.shortcuts_dialog is not None:
+            self.shortcuts_dialog.close()
         super().closeEvent(event)
 
 
@@ -143,8 +314,8 @@ def _save_screenshot_when_drawn(window: MainWindow, path: Path) -> None:
         grabbed = True
         settle.stop()
         fallback.stop()
-        window.timer.stop()  # hold the frame that is about to be grabbed
-        window.viewport.render()
+        window.state.set_playing(False)  # hold the frame that is about to be grabbed
+        window.viewport.plotter.render()
         QApplication.processEvents()
         ok = window.grab().save(str(path))
         QApplication.instance().exit(0 if ok else 1)
@@ -152,24 +323,43 @@ def _save_screenshot_when_drawn(window: MainWindow, path: Path) -> None:
     settle.timeout.connect(grab)
     fallback.timeout.connect(grab)
     fallback.start()
-    window.viewport.frameSwapped.connect(settle.start, Qt.ConnectionType.SingleShotConnection)
+    window.viewport.plotter.frameSwapped.connect(
+        settle.start, Qt.ConnectionType.SingleShotConnection
+    )
 
 
 def run_app(
-    argv: list[str], make_motion: Callable[[], Motion], screenshot: str | None = None
+    argv: list[str],
+    make_motion: Callable[[], Motion] | None = None,
+    screenshot: str | None = None,
+    *,
+    state: AppState | None = None,
+    settings: LabSettings | None = None,
 ) -> int:
     """Open the main window and run the Qt event loop; returns the exit code.
 
-    With ``screenshot``, the window is saved to that PNG after its first frame is drawn
-    and the app quits (exit code 1 if the file could not be written).
+    The window shows ``state`` (a sampler and its generation fields) or, without one, the
+    fixed clip ``make_motion()``. Settings are the user's unless given; a ``screenshot``
+    run keeps them in memory, so it neither depends on nor changes them. With
+    ``screenshot``, the window is saved to that PNG after its first frame is drawn and the
+    app quits (exit code 1 if the file could not be written).
     """
+    os.environ.setdefault("QT_API", "pyside6")
     app = QApplication.instance() or QApplication(argv)
-    window = MainWindow(make_motion)
+    app.setOrganizationName(ORGANISATION)
+    app.setApplicationName(APPLICATION)
+    if settings is None:
+        settings = LabSettings(None if screenshot is not None else user_settings())
+    window = MainWindow(state, settings=settings)
+    if make_motion is not None and window.state.clip is None:
+        window.show_motion(make_motion())
     if screenshot is not None:
         path = Path(screenshot)
         path.parent.mkdir(parents=True, exist_ok=True)
         _save_screenshot_when_drawn(window, path)
     window.show()
+    window.state.set_playing(True)
     code = app.exec()
     window.close()
+    window.deleteLater()
     return code

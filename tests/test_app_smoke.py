@@ -1,4 +1,4 @@
-"""The main window plays, pauses and scrubs a motion; closing it frees the viewport."""
+"""The main window plays, pauses and scrubs a fixed motion; closing it frees the viewport."""
 
 from __future__ import annotations
 
@@ -18,57 +18,66 @@ def _has_gl_display() -> bool:
     return QGuiApplication.platformName() not in ("offscreen", "minimal")
 
 
-@pytest.fixture
-def window(qtbot, walking):
-    w = MainWindow(lambda: walking)
+def _open(qtbot, motion) -> MainWindow:
+    w = MainWindow()  # no model: the window plays the fixed clip
+    w.show_motion(motion)
     w.resize(480, 360)
     qtbot.addWidget(w)
     w.show()
     qtbot.waitExposed(w)
+    return w
+
+
+@pytest.fixture
+def window(qtbot, walking):
+    w = _open(qtbot, walking)
+    w.state.set_playing(True)
     yield w
     w.close()
 
 
 def test_timer_advances_pause_stops_slider_scrubs(qtbot, window, walking) -> None:
-    assert window.playing
-    assert window.timer.interval() == round(1000 / walking.fps)
-    qtbot.waitUntil(lambda: window.frame >= 3, timeout=5000)
+    state, bar = window.state, window.playback_bar
+    assert state.playing and window.clock.running
+    qtbot.waitUntil(lambda: state.frame >= 3, timeout=5000)
 
-    qtbot.mouseClick(window.play_button, Qt.MouseButton.LeftButton)
-    assert not window.playing
-    assert window.play_button.text() == "Play"
-    paused_at = window.frame
+    qtbot.mouseClick(bar.play_button, Qt.MouseButton.LeftButton)
+    assert not state.playing and not window.clock.running
+    assert bar.play_button.text() == "Play"
+    paused_at = state.frame
     qtbot.wait(300)
-    assert window.frame == paused_at
+    assert state.frame == paused_at
 
-    window.slider.setValue(7)
-    assert window.scene.frame == 7
-    for p, person in enumerate(window.scene.persons):
+    bar.slider.setValue(7)
+    scene = window.viewport.scene
+    assert scene.frame == 7
+    for p, person in enumerate(scene.persons):
         np.testing.assert_array_equal(person.joints.points, walking.joints[p, 7])
-    assert window.frame_label.text().strip() == f"8/{walking.num_frames}"
+    assert bar.frame_label.text().strip() == f"8/{walking.num_frames}"
 
-    window.set_playing(True)
-    qtbot.waitUntil(lambda: window.frame != 7, timeout=5000)
+    state.set_playing(True)
+    qtbot.waitUntil(lambda: state.frame != 7, timeout=5000)
 
 
 def test_playback_loops_to_the_first_frame(qtbot, window, walking) -> None:
-    window.set_playing(False)
-    window.slider.setValue(walking.num_frames - 1)
-    window._advance()
-    assert window.frame == 0
+    window.clock.manual = True
+    window.state.set_playing(False)
+    window.playback_bar.slider.setValue(walking.num_frames - 1)
+    window.state.set_playing(True)
+    window.clock.advance(1000 / walking.fps)
+    assert window.state.frame == 0
 
 
 def test_close_frees_the_viewport(qtbot, walking) -> None:
-    w = MainWindow(lambda: walking)
-    qtbot.addWidget(w)
-    w.show()
-    qtbot.waitExposed(w)
+    w = _open(qtbot, walking)
+    w.state.set_playing(True)
     w.close()
-    assert not w.timer.isActive()
+    assert not w.clock.running and not w.generator.busy
     # pyvista's plotter is closed and the VTK render window released with its GL context.
-    assert w.viewport._closed
-    assert w.viewport._RenderWindow is None
-    assert w.scene.plotter is w.viewport
+    plotter = w.viewport.plotter
+    assert plotter._closed
+    assert plotter._RenderWindow is None
+    assert w.viewport.scene.plotter is plotter
 
 
 def test_run_app_saves_a_screenshot_and_quits(qtbot, tmp_path) -> None:
@@ -89,10 +98,14 @@ def test_run_app_saves_a_screenshot_and_quits(qtbot, tmp_path) -> None:
         assert (saturation > 40).mean() > 0.002
 
 
-def test_set_motion_replaces_the_clip(qtbot, window) -> None:
+def test_show_motion_replaces_the_clip(qtbot, window) -> None:
+    window.state.set_playing(False)
+    window.state.set_frame(20)
     solo = walking_motion(persons=1, frames=12, fps=15.0)
-    window.set_motion(solo)
-    assert window.scene.motion is solo
-    assert len(window.viewport.renderer.actors) == 2 * 1 + 2  # bones, joints, grid, caption
-    assert window.slider.maximum() == 11 and window.frame == 0
-    assert window.timer.interval() == round(1000 / 15.0)
+    fast = window.clock.interval_ms
+    window.show_motion(solo)
+    assert window.viewport.scene.motion is solo
+    # bones, joints, grid, caption
+    assert len(window.viewport.plotter.renderer.actors) == 2 * 1 + 2
+    assert window.playback_bar.slider.maximum() == 11 and window.state.frame == 11
+    assert window.state.fps == 15.0 and window.clock.interval_ms > fast  # slower clip
