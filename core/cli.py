@@ -13,6 +13,7 @@ from pathlib import Path
 
 from core.checkpoint import CheckpointError
 from core.convert import add_convert_subcommand
+from core.eval_cli import add_evaluation_subcommands
 from core.motion import MotionFileError
 from core.prior import LengthScaleSpectrum
 from core.sampling import MotionSampler
@@ -59,6 +60,7 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     a.set_defaults(func=cmd_actions)
 
     add_convert_subcommand(sub)
+    add_evaluation_subcommands(sub)
 
 
 def run_subcommand(args: argparse.Namespace) -> int:

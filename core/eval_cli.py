@@ -1,0 +1,187 @@
+"""Headless subcommands for the evaluation: ``train-recognizer`` and ``evaluate``.
+
+``add_evaluation_subcommands(subparsers)`` adds both to ``main.py``'s parser; they follow the
+conventions of `core.cli` (bad input: one line on stderr, exit status 2, via
+``run_subcommand``, which catches the ``ValueError`` subclasses raised here; files are
+written atomically).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+
+class EvaluationUsageError(ValueError):
+    """Bad command-line input (a ValueError, so ``core.cli.run_subcommand`` reports it)."""
+
+
+def add_evaluation_subcommands(sub: argparse._SubParsersAction) -> None:
+    t = sub.add_parser(
+        "train-recognizer", help="train the ST-GCN recogniser used by 'evaluate' on real data"
+    )
+    t.add_argument("--data", default="synthetic", help="'synthetic' (train seed 0, test seed 1)")
+    t.add_argument("--persons", type=int, default=1)
+    t.add_argument(
+        "--out",
+        required=True,
+        help="folder (gets recognizer_<dataset>.safetensors/.json) or a .safetensors path",
+    )
+    t.add_argument("--epochs", type=int, default=80)
+    t.add_argument("--batch", type=int, default=64)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--sqrt-class-sampling", action="store_true")
+    t.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1 ...")
+    t.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    t.set_defaults(func=cmd_train_recognizer)
+
+    e = sub.add_parser("evaluate", help="Accuracy / FID / Diversity of a generator (Markdown)")
+    e.add_argument("--checkpoint", default="default", help="'default' or a model .safetensors")
+    e.add_argument(
+        "--recognizer",
+        default="default",
+        help="recogniser .safetensors or 'default' (resources/recognizer_synthetic_{P}p)",
+    )
+    e.add_argument(
+        "--single-person-recognizer",
+        default="auto",
+        help="for FID^a: a 1-person recogniser, 'default', 'none', or 'auto' (the default one "
+        "when the generator has several persons and it exists)",
+    )
+    e.add_argument("--data", default="synthetic", help="'synthetic'")
+    e.add_argument(
+        "--real",
+        choices=("test", "train"),
+        default="test",
+        help="which synthetic split gives the real windows (default: the held-out one)",
+    )
+    e.add_argument("--persons", type=int, default=None, help="persons (selects the default model)")
+    e.add_argument("--per-class", type=int, default=100)
+    e.add_argument("--repeats", type=int, default=20)
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--batch", type=int, default=256)
+    e.add_argument("--no-progress", action="store_true")
+    e.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    e.add_argument("--out", required=True, help="report .json")
+    e.set_defaults(func=cmd_evaluate)
+
+
+def _check_writable_folder(folder: Path, what: Path) -> None:
+    if not folder.is_dir():
+        raise EvaluationUsageError(f"{what}: output folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise EvaluationUsageError(f"{what}: output folder {folder} is not writable")
+
+
+def _real_datasets(data: str, persons: int, split: str | None = None):
+    """(train, test) for ``split=None``, else the one split ("train" or "test")."""
+    from core.data.dataset import synthetic_dataset
+    from core.recognition import synthetic_split
+
+    if data != "synthetic":
+        raise EvaluationUsageError(
+            f"unknown dataset {data!r}; available: 'synthetic' (prepared caches come with the "
+            "data loaders)"
+        )
+    if split is None:
+        return synthetic_split(persons)
+    return synthetic_dataset(persons, seed=1 if split == "test" else 0)
+
+
+def _resolve_recognizer(spec: str, persons: int):
+    from core.recognition import default_recognizer_path, load_recognizer
+
+    if spec == "default":
+        path = default_recognizer_path(persons)
+        if not path.is_file():
+            raise EvaluationUsageError(
+                f"no default recogniser for {persons} person(s): {path} does not exist; train "
+                f"one with 'main.py train-recognizer --data synthetic --persons {persons} "
+                f"--out {path.parent}' or pass --recognizer PATH"
+            )
+        return load_recognizer(path)
+    return load_recognizer(spec)
+
+
+def cmd_train_recognizer(args: argparse.Namespace) -> int:
+    import torch
+
+    from core.recognition import RecognitionConfig, recognizer_output_path, train_recognizer
+
+    if args.persons < 1:
+        raise EvaluationUsageError(f"--persons must be ≥ 1, got {args.persons}")
+    if args.epochs < 0 or args.batch < 1:
+        raise EvaluationUsageError("--epochs must be ≥ 0 and --batch ≥ 1")
+    out = Path(args.out)
+    folder = out.parent if out.suffix in (".safetensors", ".json") else out
+    if folder.exists() and not folder.is_dir():
+        raise EvaluationUsageError(f"{out}: {folder} exists and is not a folder")
+    probe = folder if folder.exists() else folder.parent
+    _check_writable_folder(probe if str(probe) else Path("."), out)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    train, test = _real_datasets(args.data, args.persons)
+    config = RecognitionConfig(
+        epochs=args.epochs,
+        batch_size=args.batch,
+        seed=args.seed,
+        sqrt_class_sampling=args.sqrt_class_sampling,
+        device=args.device,
+    )
+    report = train_recognizer(train, test, out, config, progress=True)
+    path = recognizer_output_path(out, train)
+    print(
+        f"wrote {path} (+ .json): test accuracy {100 * report['test_accuracy']:.2f} % "
+        f"(mean per class) on {report['test_windows']} held-out windows"
+    )
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    import torch
+
+    from core.atomic import write_text_atomic
+    from core.evaluation import evaluate, report_markdown
+    from core.recognition import default_recognizer_path, load_recognizer
+    from core.sampling import MotionSampler
+
+    out = Path(args.out)
+    if out.suffix != ".json":
+        raise EvaluationUsageError(f"{out}: the report must be a .json file")
+    _check_writable_folder(out.parent if str(out.parent) else Path("."), out)
+    if args.per_class < 2 or args.repeats < 1 or args.batch < 1:
+        raise EvaluationUsageError("--per-class must be ≥ 2, --repeats and --batch ≥ 1")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    sampler = MotionSampler.from_spec(args.checkpoint, args.persons)
+    sampler.check_persons(args.persons)
+    persons = sampler.persons
+    recognizer = _resolve_recognizer(args.recognizer, persons)
+    single = None
+    spec = args.single_person_recognizer
+    if spec == "auto":
+        path = default_recognizer_path(1)
+        if persons > 1 and path.is_file():
+            single = load_recognizer(path)
+    elif spec != "none":
+        single = _resolve_recognizer(spec, 1)
+    real = _real_datasets(args.data, persons, args.real)
+    result = evaluate(
+        sampler,
+        recognizer,
+        real,
+        per_class=args.per_class,
+        repeats=args.repeats,
+        single_person_recognizer=single,
+        seed=args.seed,
+        batch_size=args.batch,
+        progress=not args.no_progress,
+    )
+    result["real_split"] = args.real
+    write_text_atomic(out, json.dumps(result, indent=2) + "\n")
+    sys.stdout.write(report_markdown(result))
+    print(f"wrote {out}")
+    return 0

@@ -1,0 +1,352 @@
+"""Evaluate a generator with a trained recogniser: Accuracy, FID_w, FID_m, FID^a, Diversity,
+Multimodality — for generated samples and for a real-vs-real reference.
+
+Protocol (`evaluate`):
+
+1. ``per_class`` samples of every class are generated in batches; sample ``k`` of class
+   ``c`` uses the latent seed ``seed·N + c·per_class + k`` (``N`` = samples in all), so a
+   run is reproducible and different ``seed`` values never share latents.
+2. The real clips are cut into non-overlapping windows of the generated length
+   (`core.recognition.clip_windows`). Per class, whole clips (in a seeded random order) are
+   set aside until they hold ``min(per_class, windows // 2)`` windows: these *real
+   samples* play the generator's part in the reference row; the remaining windows give the
+   *real statistics* that both the generated and the real samples are compared with. The
+   two parts are disjoint.
+3. Recogniser features (the pooled ST-GCN feature) and predictions of every set; with a
+   single-person recogniser also per-person features max-pooled over persons (FID^a).
+4. Accuracy = mean per-class accuracy of the recogniser on each set against the intended
+   labels; FID_w over all samples; FID_m per class then averaged; Diversity (200 random
+   pairs) and Multimodality (20 same-class pairs per class) as mean ± 95 % interval over
+   ``repeats`` draws.
+
+With fewer samples per class than feature dimensions (the protocol's 100 vs 256) the
+per-class covariances are singular; the FID is still defined and computed exactly, and the
+result lists this under ``notes``.
+
+A recogniser whose skeleton, class set or person count differs from the generator's is
+refused (`EvaluationError`, naming both).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from core.data.dataset import MotionDataset
+from core.metrics import (
+    accuracy,
+    diversity,
+    fid_per_class,
+    frechet_distance,
+    max_pool_persons,
+    multimodality,
+    per_class_accuracy,
+)
+from core.recognition import TrainedRecognizer, clip_windows, dataset_hash
+
+DIVERSITY_PAIRS = 200
+MULTIMODALITY_PAIRS = 20
+
+
+class EvaluationError(ValueError):
+    """The generator, the recogniser and the real data do not fit together."""
+
+
+def _describe(skeleton, class_names, persons) -> str:
+    return (
+        f"skeleton {skeleton.name} ({skeleton.num_joints} joints), {persons} person(s), "
+        f"{len(class_names)} classes [{', '.join(class_names)}]"
+    )
+
+
+def _differences(a_skel, a_classes, a_persons, b_skel, b_classes, b_persons) -> list[str]:
+    diffs = []
+    if a_skel.name != b_skel.name or tuple(a_skel.parents) != tuple(b_skel.parents):
+        diffs.append(f"skeleton {a_skel.name} vs {b_skel.name}")
+    if tuple(a_classes) != tuple(b_classes):
+        diffs.append(f"class set of {len(a_classes)} vs {len(b_classes)} classes (or their order)")
+    if a_persons != b_persons:
+        diffs.append(f"{a_persons} vs {b_persons} person(s)")
+    return diffs
+
+
+def check_compatible(sampler, recognizer: TrainedRecognizer) -> None:
+    """Refuse a recogniser that does not fit the generator (skeleton, classes, persons)."""
+    diffs = _differences(
+        recognizer.skeleton, recognizer.class_names, recognizer.persons,
+        sampler.skeleton, sampler.class_names, sampler.persons,
+    )  # fmt: skip
+    if diffs:
+        raise EvaluationError(
+            f"recogniser {recognizer.source or '(in memory)'} "
+            f"({recognizer.describe()}) does not match the generator "
+            f"{getattr(sampler, 'source', '') or '(in memory)'} "
+            f"({_describe(sampler.skeleton, sampler.class_names, sampler.persons)}): "
+            + "; ".join(diffs)
+        )
+
+
+def _check_real(sampler, real: MotionDataset) -> None:
+    diffs = _differences(
+        real.skeleton, real.class_names, real.persons,
+        sampler.skeleton, sampler.class_names, sampler.persons,
+    )  # fmt: skip
+    if diffs:
+        raise EvaluationError(
+            f"real data {real.name!r} ({_describe(real.skeleton, real.class_names, real.persons)}) "
+            f"does not match the generator {getattr(sampler, 'source', '') or '(in memory)'} "
+            f"({_describe(sampler.skeleton, sampler.class_names, sampler.persons)}): "
+            + "; ".join(diffs)
+        )
+
+
+def _check_single(single: TrainedRecognizer, sampler) -> None:
+    if single.persons != 1:
+        raise EvaluationError(
+            f"the aggregated FID needs a single-person recogniser; {single.source or 'the one given'} "
+            f"takes {single.persons} persons"
+        )
+    if single.skeleton.name != sampler.skeleton.name or tuple(single.skeleton.parents) != tuple(
+        sampler.skeleton.parents
+    ):
+        raise EvaluationError(
+            f"single-person recogniser {single.source or '(in memory)'} uses skeleton "
+            f"{single.skeleton.name}, the generator {sampler.skeleton.name}"
+        )
+
+
+def _bar(total: int, desc: str, progress: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="sample", disable=not progress, dynamic_ncols=True)
+
+
+@torch.no_grad()
+def generate_samples(
+    sampler, per_class: int, seed: int = 0, batch_size: int = 256, progress: bool = False
+) -> tuple[torch.Tensor, np.ndarray, np.ndarray]:
+    """``per_class`` generator outputs per class in the model representation.
+
+    Returns:
+        samples ``(n, P, T, V, C)`` float32, labels ``(n,)``, latent seeds ``(n,)``.
+    """
+    classes = len(sampler.class_names)
+    total = classes * per_class
+    labels = np.repeat(np.arange(classes), per_class)
+    seeds = seed * total + np.arange(total)
+    outputs = []
+    with _bar(total, "generating", progress) as bar:
+        for start in range(0, total, batch_size):
+            lab = torch.as_tensor(labels[start : start + batch_size], dtype=torch.int64)
+            z = sampler.latents([int(s) for s in seeds[start : start + batch_size]])
+            outputs.append(sampler.generator(z, lab).detach().float().cpu())
+            bar.update(lab.shape[0])
+    return torch.cat(outputs), labels, seeds
+
+
+def split_real(labels: np.ndarray, owners: np.ndarray, per_class: int, seed: int = 0):
+    """Disjoint (statistics, samples) window indices, split by whole clips within each class.
+
+    The samples part of class ``c`` gets clips until it holds ``min(per_class, n_c // 2)``
+    windows; the statistics part keeps the rest.
+    """
+    rng = np.random.default_rng(seed)
+    stats, samples = [], []
+    for c in np.unique(labels):
+        in_class = np.flatnonzero(labels == c)
+        clips = rng.permutation(np.unique(owners[in_class]))
+        target = min(per_class, in_class.size // 2)
+        taken = 0
+        chosen = []
+        for clip in clips:
+            if taken >= target:
+                break
+            chosen.append(clip)
+            taken += int((owners[in_class] == clip).sum())
+        is_sample = np.isin(owners[in_class], chosen)
+        samples.append(in_class[is_sample])
+        stats.append(in_class[~is_sample])
+    return np.concatenate(stats), np.concatenate(samples)
+
+
+def _set_metrics(
+    features, predictions, labels, stats_features, stats_labels, class_names, repeats, seed,
+    aggregated=None, stats_aggregated=None,
+) -> dict:  # fmt: skip
+    fid_m, fid_classes = fid_per_class(
+        features, labels, stats_features, stats_labels, warn_singular=False
+    )
+    acc_classes = per_class_accuracy(predictions, labels)
+    result = {
+        "samples": int(features.shape[0]),
+        "accuracy": accuracy(predictions, labels),
+        "fid_w": frechet_distance(features, stats_features, warn_singular=False),
+        "fid_m": fid_m,
+        "fid_a": None,
+        "diversity": diversity(features, DIVERSITY_PAIRS, repeats, seed).to_dict(),
+        "multimodality": multimodality(
+            features, labels, MULTIMODALITY_PAIRS, repeats, seed + 1
+        ).to_dict(),
+        "per_class": {
+            class_names[c]: {
+                "accuracy": acc_classes.get(c),
+                "fid": fid_classes.get(c),
+                "samples": int((labels == c).sum()),
+            }
+            for c in range(len(class_names))
+        },
+    }
+    if aggregated is not None:
+        result["fid_a"] = frechet_distance(aggregated, stats_aggregated, warn_singular=False)
+    return result
+
+
+def evaluate(
+    sampler,
+    recognizer: TrainedRecognizer,
+    real: MotionDataset,
+    per_class: int = 100,
+    repeats: int = 20,
+    single_person_recognizer: TrainedRecognizer | None = None,
+    seed: int = 0,
+    batch_size: int = 256,
+    progress: bool = False,
+) -> dict:
+    """All metrics for ``sampler`` (a `MotionSampler` or any object with ``class_names``,
+    ``persons``, ``skeleton``, ``latents(seeds)`` and ``generator(z, labels)`` returning
+    ``(n, P, T, V, C)``) against ``real``, plus the real-vs-real reference. JSON-able."""
+    if per_class < 2 or repeats < 1:
+        raise EvaluationError(f"per_class must be ≥ 2 and repeats ≥ 1 (got {per_class}, {repeats})")
+    check_compatible(sampler, recognizer)
+    _check_real(sampler, real)
+    if single_person_recognizer is not None:
+        _check_single(single_person_recognizer, sampler)
+    class_names = tuple(sampler.class_names)
+    generated, gen_labels, seeds = generate_samples(sampler, per_class, seed, batch_size, progress)
+    expected = (recognizer.config.vertices, recognizer.config.channels)
+    if generated.dim() != 5 or tuple(generated.shape[3:]) != expected:
+        raise EvaluationError(
+            f"generator output {tuple(generated.shape)} does not fit the recogniser's "
+            f"{expected[0]} vertices × {expected[1]} channels"
+        )
+    frames = int(generated.shape[2])
+    windows, window_labels, owners = clip_windows(real, frames)
+    window_labels, owners = window_labels.numpy(), owners.numpy()
+    stats_idx, sample_idx = split_real(window_labels, owners, per_class, seed)
+    for c, name in enumerate(class_names):
+        for part, idx in (("statistics", stats_idx), ("reference samples", sample_idx)):
+            count = int((window_labels[idx] == c).sum())
+            if count < 2:
+                raise EvaluationError(
+                    f"real data {real.name!r}: class {name!r} has {count} window(s) of {frames} "
+                    f"frames for the real {part}; at least 2 are needed (more clips of this "
+                    "class are needed)"
+                )
+
+    with _bar(len(generated) + len(windows), "features", progress) as bar:
+        gen_f, gen_logits = recognizer.features_and_logits(generated, batch_size)
+        bar.update(len(generated))
+        real_f, real_logits = recognizer.features_and_logits(windows, batch_size)
+        bar.update(len(windows))
+    agg_gen = agg_real = None
+    if single_person_recognizer is not None:
+        agg_gen = max_pool_persons(single_person_recognizer.per_person_features(generated))
+        agg_real = max_pool_persons(single_person_recognizer.per_person_features(windows))
+
+    stats_f, stats_labels = real_f[stats_idx], window_labels[stats_idx]
+    gen_metrics = _set_metrics(
+        gen_f, gen_logits.argmax(1), gen_labels, stats_f, stats_labels, class_names, repeats, seed,
+        agg_gen, None if agg_real is None else agg_real[stats_idx],
+    )  # fmt: skip
+    real_metrics = _set_metrics(
+        real_f[sample_idx], real_logits[sample_idx].argmax(1), window_labels[sample_idx],
+        stats_f, stats_labels, class_names, repeats, seed,
+        None if agg_real is None else agg_real[sample_idx],
+        None if agg_real is None else agg_real[stats_idx],
+    )  # fmt: skip
+
+    d = gen_f.shape[1]
+    notes = []
+    smallest = min(
+        int(np.bincount(labels, minlength=len(class_names)).min())
+        for labels in (gen_labels, stats_labels, window_labels[sample_idx])
+    )
+    if smallest <= d:
+        notes.append(
+            f"per-class FIDs use as few as {smallest} samples of {d}-d features (n ≤ d): the "
+            "covariances are singular; the distance is defined but noisy and biased upwards"
+        )
+    if single_person_recognizer is None:
+        notes.append("no single-person recogniser given: FID^a not computed")
+    return {
+        "generator": getattr(sampler, "source", "") or "(in memory)",
+        "recognizer": recognizer.source or "(in memory)",
+        "recognizer_test_accuracy": recognizer.info.get("test_accuracy"),
+        "single_person_recognizer": (
+            None
+            if single_person_recognizer is None
+            else single_person_recognizer.source or "(in memory)"
+        ),  # fmt: skip
+        "dataset": real.name,
+        "dataset_hash": dataset_hash(real),
+        "persons": int(sampler.persons),
+        "class_names": list(class_names),
+        "per_class": per_class,
+        "repeats": repeats,
+        "seed": seed,
+        "frames": frames,
+        "feature_dim": int(d),
+        "latent_seeds": [int(seeds[0]), int(seeds[-1])],
+        "sizes": {
+            "generated": int(len(gen_f)),
+            "real_statistics": int(stats_idx.size),
+            "real_samples": int(sample_idx.size),
+        },
+        "generated": gen_metrics,
+        "real": real_metrics,
+        "notes": notes,
+    }
+
+
+def _fmt(value, digits: int = 3) -> str:
+    return "–" if value is None else f"{value:.{digits}f}"
+
+
+def _interval(d: dict) -> str:
+    return f"{d['mean']:.3f} ± {d['half_width']:.3f}"
+
+
+def report_markdown(result: dict) -> str:
+    """The evaluation as Markdown: a summary table, a per-class table, and the notes."""
+    lines = [
+        f"Evaluation of `{result['generator']}` with recogniser `{result['recognizer']}` on "
+        f"{result['dataset']} ({result['persons']} person(s), {result['per_class']} samples per "
+        f"class, {result['frames']} frames, seed {result['seed']})",
+        "",
+        "| | Accuracy (%) ↑ | FID_w ↓ | FID_m ↓ | FID^a ↓ | Diversity → | Multimodality → |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for title, key in (("Real (reference)", "real"), ("Generated", "generated")):
+        m = result[key]
+        lines.append(
+            f"| {title} | {100 * m['accuracy']:.2f} | {_fmt(m['fid_w'])} | {_fmt(m['fid_m'])} | "
+            f"{_fmt(m['fid_a'])} | {_interval(m['diversity'])} | {_interval(m['multimodality'])} |"
+        )
+    lines += [
+        "",
+        "| class | Acc. real (%) | Acc. generated (%) | FID real | FID generated |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for name in result["class_names"]:
+        r, g = result["real"]["per_class"][name], result["generated"]["per_class"][name]
+        acc_r = "–" if r["accuracy"] is None else f"{100 * r['accuracy']:.1f}"
+        acc_g = "–" if g["accuracy"] is None else f"{100 * g['accuracy']:.1f}"
+        lines.append(f"| {name} | {acc_r} | {acc_g} | {_fmt(r['fid'])} | {_fmt(g['fid'])} |")
+    sizes = result["sizes"]
+    lines += [
+        "",
+        f"Samples: {sizes['generated']} generated, {sizes['real_samples']} real (reference), "
+        f"{sizes['real_statistics']} real windows for the statistics.",
+    ]
+    lines += [f"Note: {n}" for n in result.get("notes", [])]
+    return "\n".join(lines) + "\n"

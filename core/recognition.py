@@ -1,0 +1,440 @@
+"""Training, saving and loading the ST-GCN recogniser used by the evaluation.
+
+Training follows the standard recipe: SGD with Nesterov momentum 0.9, lr 0.1, weight decay
+1e-4, the learning rate multiplied by 0.1 once at epoch 10 and once at epoch 50 (a
+``MultiStepLR``; it does not compound afterwards), 80 epochs, batch 64. Training batches are
+random 60-frame windows (`WindowSampler`: ping-pong extension of short clips, optional
+square-root class sampling, a random person permutation per sample); an epoch is
+``ceil(len(dataset) / batch)`` iterations. The run is deterministic given the seed (model
+initialisation and dropout use a forked torch RNG, so the caller's global state is untouched).
+
+Held-out evaluation uses every non-overlapping 60-frame window of each test clip (a clip
+shorter than 60 frames gives one ping-pong-extended window); the reported accuracy is the
+mean of the per-class window accuracies.
+
+A recogniser is saved as ``NAME.safetensors`` (weights) + ``NAME.json`` (format tag, model
+config, class names, skeleton, persons, dataset name and hash, test accuracy, training
+config and log), both written atomically; `load_recognizer` checks the format and that the
+weights match the config. A single-person recogniser (``persons=1``) provides the per-person
+features of the aggregated FID^a.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from core.atomic import write_text_atomic
+from core.checkpoint import CheckpointError, load_tensors, save_tensors
+from core.data.dataset import MotionDataset, synthetic_dataset
+from core.data.windows import WindowSampler, ping_pong_indices
+from core.metrics import accuracy, per_class_accuracy
+from core.models.recognizer import (
+    STANDARD_STRIDES,
+    STANDARD_WIDTHS,
+    RecognizerConfig,
+    STGCNRecognizer,
+)
+from core.skeleton import BUILTIN_SKELETONS, Skeleton
+
+RECOGNIZER_FORMAT = "actformer-lab/recognizer"
+RECOGNIZER_FORMAT_VERSION = 1
+WINDOW_FRAMES = 60
+RESOURCES = Path(__file__).resolve().parent.parent / "resources"
+
+
+def default_recognizer_path(persons: int) -> Path:
+    """``resources/recognizer_synthetic_{P}p.safetensors`` (may not exist yet)."""
+    return RESOURCES / f"recognizer_synthetic_{persons}p.safetensors"
+
+
+@dataclass
+class RecognitionConfig:
+    epochs: int = 80
+    batch_size: int = 64
+    lr: float = 0.1
+    momentum: float = 0.9
+    weight_decay: float = 1e-4
+    milestones: tuple[int, ...] = (10, 50)
+    gamma: float = 0.1
+    frames: int = WINDOW_FRAMES
+    sqrt_class_sampling: bool = False
+    permute_persons: bool = True
+    seed: int = 0
+    iterations_per_epoch: int | None = None  # None → ceil(len(train) / batch_size)
+    widths: tuple[int, ...] = STANDARD_WIDTHS
+    strides: tuple[int, ...] = STANDARD_STRIDES
+    temporal_kernel: int = 9
+    dropout: float = 0.5
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        self.milestones = tuple(int(m) for m in self.milestones)
+        self.widths = tuple(int(w) for w in self.widths)
+        self.strides = tuple(int(s) for s in self.strides)
+        self.lr, self.momentum = float(self.lr), float(self.momentum)
+        self.weight_decay, self.gamma = float(self.weight_decay), float(self.gamma)
+        if self.epochs < 0 or self.batch_size < 1 or self.frames < 1:
+            raise ValueError(
+                f"epochs must be ≥ 0, batch_size and frames ≥ 1 (got {self.epochs}, "
+                f"{self.batch_size}, {self.frames})"
+            )
+        if self.iterations_per_epoch is not None and self.iterations_per_epoch < 1:
+            raise ValueError(f"iterations_per_epoch must be ≥ 1, got {self.iterations_per_epoch}")
+
+
+def make_optimizer(
+    model: torch.nn.Module, config: RecognitionConfig
+) -> tuple[torch.optim.Optimizer, torch.optim.lr_scheduler.LRScheduler]:
+    """SGD (Nesterov) and the per-epoch step schedule (×gamma once at each milestone)."""
+    opt = torch.optim.SGD(
+        model.parameters(),
+        lr=config.lr,
+        momentum=config.momentum,
+        nesterov=True,
+        weight_decay=config.weight_decay,
+    )
+    sched = torch.optim.lr_scheduler.MultiStepLR(opt, list(config.milestones), config.gamma)
+    return opt, sched
+
+
+def dataset_hash(dataset: MotionDataset) -> str:
+    """sha256 over every clip's shape and float32 bytes, then the int64 labels."""
+    h = hashlib.sha256()
+    for clip in dataset.clips:
+        h.update(np.asarray(clip.shape, dtype=np.int64).tobytes())
+        h.update(clip.detach().cpu().float().contiguous().numpy().tobytes())
+    h.update(dataset.labels.detach().cpu().to(torch.int64).numpy().tobytes())
+    return h.hexdigest()
+
+
+def synthetic_split(
+    persons: int,
+    train_clips_per_action: int | None = None,
+    test_clips_per_action: int | None = None,
+) -> tuple[MotionDataset, MotionDataset]:
+    """Train (``seed=0``) and held-out test (``seed=1``: different clips) synthetic sets."""
+    kw_train = (
+        {} if train_clips_per_action is None else {"clips_per_action": train_clips_per_action}
+    )
+    kw_test = {} if test_clips_per_action is None else {"clips_per_action": test_clips_per_action}
+    return (
+        synthetic_dataset(persons, seed=0, **kw_train),
+        synthetic_dataset(persons, seed=1, **kw_test),
+    )
+
+
+def clip_windows(
+    dataset: MotionDataset, frames: int = WINDOW_FRAMES
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Every non-overlapping ``frames``-window of every clip.
+
+    A clip of length ``L ≥ frames`` gives ``L // frames`` windows starting at 0, frames,
+    2·frames …; a shorter clip gives one ping-pong-extended window.
+
+    Returns:
+        windows ``(n, P, frames, V, C)``, labels ``(n,)``, clip index ``(n,)``.
+    """
+    windows, owners = [], []
+    for i, clip in enumerate(dataset.clips):
+        length = clip.shape[1]
+        if length >= frames:
+            for start in range(0, length - frames + 1, frames):
+                windows.append(clip[:, start : start + frames])
+                owners.append(i)
+        else:
+            windows.append(clip[:, ping_pong_indices(length, frames)])
+            owners.append(i)
+    owners_t = torch.tensor(owners, dtype=torch.int64)
+    return torch.stack(windows), dataset.labels[owners_t], owners_t
+
+
+def recognizer_config_for(dataset: MotionDataset, config: RecognitionConfig) -> RecognizerConfig:
+    return RecognizerConfig(
+        num_classes=dataset.num_classes,
+        edges=list(dataset.skeleton.bones),
+        vertices=dataset.vertices,
+        channels=dataset.channels,
+        persons=dataset.persons,
+        widths=config.widths,
+        strides=config.strides,
+        temporal_kernel=config.temporal_kernel,
+        dropout=config.dropout,
+    )
+
+
+def _same_skeleton(a: Skeleton, b: Skeleton) -> bool:
+    return a.name == b.name and a.parents == b.parents
+
+
+def _describe(skeleton: Skeleton, class_names, persons: int) -> str:
+    return (
+        f"skeleton {skeleton.name} ({skeleton.num_joints} joints), {persons} person(s), "
+        f"{len(class_names)} classes [{', '.join(class_names)}]"
+    )
+
+
+@dataclass
+class TrainedRecognizer:
+    """A recogniser network plus the metadata it was trained with."""
+
+    model: STGCNRecognizer
+    class_names: tuple[str, ...]
+    skeleton: Skeleton
+    persons: int
+    info: dict = field(default_factory=dict)
+    source: str = ""
+
+    @property
+    def config(self) -> RecognizerConfig:
+        return self.model.cfg
+
+    @property
+    def feature_dim(self) -> int:
+        return self.config.feature_dim
+
+    def describe(self) -> str:
+        return _describe(self.skeleton, self.class_names, self.persons)
+
+    @torch.no_grad()
+    def features_and_logits(
+        self, x: torch.Tensor, batch_size: int = 256
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(n, P, T, V, C)`` → features ``(n, d)`` float64 and logits ``(n, classes)``."""
+        self.model.eval()
+        device = next(self.model.parameters()).device
+        feats, logits = [], []
+        for start in range(0, x.shape[0], batch_size):
+            f = self.model.features(x[start : start + batch_size].to(device).float())
+            feats.append(f.double().cpu())
+            logits.append(self.model.classify(f).double().cpu())
+        if not feats:
+            d, k = self.feature_dim, self.config.num_classes
+            return np.zeros((0, d)), np.zeros((0, k))
+        return torch.cat(feats).numpy(), torch.cat(logits).numpy()
+
+    def features(self, x: torch.Tensor, batch_size: int = 256) -> np.ndarray:
+        return self.features_and_logits(x, batch_size)[0]
+
+    def predict(self, x: torch.Tensor, batch_size: int = 256) -> np.ndarray:
+        return self.features_and_logits(x, batch_size)[1].argmax(1)
+
+    def per_person_features(self, x: torch.Tensor, batch_size: int = 256) -> np.ndarray:
+        """Single-person recogniser on each person of ``(n, P, T, V, C)`` → ``(n, P, d)``.
+
+        Each person becomes a one-person clip: its root translation (vertex 0) is re-centred
+        on its own mean over frames, as in single-person data (multi-person clips are
+        centred on the mean over all persons).
+        """
+        if self.persons != 1:
+            raise ValueError(
+                f"per-person features need a single-person recogniser; {self.source or 'this'} "
+                f"one takes {self.persons} persons"
+            )
+        n, p = x.shape[:2]
+        single = x.reshape(n * p, 1, *x.shape[2:]).clone()
+        single[..., 0, :] -= single[..., 0, :].mean(dim=2, keepdim=True)
+        return self.features(single, batch_size).reshape(n, p, -1)
+
+
+def train_recognizer(
+    train: MotionDataset,
+    test: MotionDataset,
+    out: str | os.PathLike,
+    config: RecognitionConfig | None = None,
+    progress: bool = False,
+    on_epoch: Callable[[dict], None] | None = None,
+) -> dict:
+    """Train on ``train``, evaluate on ``test``'s windows, save, and return the report.
+
+    ``out`` is either a ``.safetensors`` path or a folder, which then receives
+    ``recognizer_<dataset name>.safetensors`` / ``.json`` (``synthetic-2p`` →
+    ``recognizer_synthetic_2p``, the default resource name).
+
+    Returns:
+        the saved JSON description (``test_accuracy``, ``log`` with one entry per epoch ...).
+    """
+    config = config or RecognitionConfig()
+    _check_datasets(train, test)
+    path = recognizer_output_path(out, train)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model_cfg = recognizer_config_for(train, config)
+    device = torch.device(config.device)
+    per_epoch = config.iterations_per_epoch or max(1, math.ceil(len(train) / config.batch_size))
+    log = []
+    with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
+        torch.manual_seed(config.seed)
+        model = STGCNRecognizer(model_cfg).to(device)
+        sampler = WindowSampler(
+            train,
+            frames=config.frames,
+            seed=config.seed + 1,
+            sqrt_class_sampling=config.sqrt_class_sampling,
+            permute_persons=config.permute_persons,
+        )
+        opt, sched = make_optimizer(model, config)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=config.epochs * per_epoch, unit="it", dynamic_ncols=True)
+        for epoch in range(config.epochs):
+            model.train()
+            start, total, correct, seen = time.perf_counter(), 0.0, 0, 0
+            lr = opt.param_groups[0]["lr"]
+            for _ in range(per_epoch):
+                x, y = sampler.sample(config.batch_size)
+                x, y = x.to(device), y.to(device)
+                logits = model(x)
+                loss = F.cross_entropy(logits, y)
+                if not torch.isfinite(loss):
+                    raise RuntimeError(
+                        f"recogniser training diverged at epoch {epoch} (loss {loss.item()}); "
+                        "nothing was saved"
+                    )
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                total += loss.item() * y.shape[0]
+                correct += int((logits.argmax(1) == y).sum())
+                seen += y.shape[0]
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(epoch=epoch, loss=f"{loss.item():.3f}", lr=f"{lr:g}")
+            sched.step()
+            entry = {
+                "epoch": epoch,
+                "lr": lr,
+                "loss": total / seen,
+                "train_accuracy": correct / seen,
+                "seconds": time.perf_counter() - start,
+            }
+            log.append(entry)
+            if on_epoch:
+                on_epoch(entry)
+        if bar is not None:
+            bar.close()
+    recognizer = TrainedRecognizer(
+        model.eval(), train.class_names, train.skeleton, train.persons, source=str(path)
+    )
+    windows, labels, _ = clip_windows(test, config.frames)
+    predictions = recognizer.predict(windows)
+    per_class = per_class_accuracy(predictions, labels.numpy())
+    info = {
+        "format": RECOGNIZER_FORMAT,
+        "version": RECOGNIZER_FORMAT_VERSION,
+        "recognizer": model_cfg.to_dict(),
+        "class_names": list(train.class_names),
+        "skeleton": train.skeleton.to_dict(),
+        "persons": train.persons,
+        "representation": train.representation,
+        "frames": config.frames,
+        "dataset": train.name,
+        "dataset_hash": dataset_hash(train),
+        "dataset_metadata": dict(train.metadata),
+        "test_dataset": test.name,
+        "test_dataset_hash": dataset_hash(test),
+        "test_dataset_metadata": dict(test.metadata),
+        "test_windows": int(labels.shape[0]),
+        "test_accuracy": accuracy(predictions, labels.numpy()),
+        "test_accuracy_overall": float((predictions == labels.numpy()).mean()),
+        "test_accuracy_per_class": {train.class_names[c]: a for c, a in per_class.items()},
+        "training": _jsonable(asdict(config)),
+        "iterations_per_epoch": per_epoch,
+        "log": log,
+    }
+    save_tensors(path, model.state_dict(), {"format": RECOGNIZER_FORMAT})
+    write_text_atomic(path.with_suffix(".json"), json.dumps(info, indent=2) + "\n")
+    return info
+
+
+def _jsonable(d: dict) -> dict:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+
+
+def recognizer_output_path(out: str | os.PathLike, dataset: MotionDataset) -> Path:
+    out = Path(out)
+    if out.suffix in (".safetensors", ".json"):
+        return out.with_suffix(".safetensors")
+    return out / f"recognizer_{dataset.name.replace('-', '_')}.safetensors"
+
+
+def _check_datasets(train: MotionDataset, test: MotionDataset) -> None:
+    if (
+        not _same_skeleton(train.skeleton, test.skeleton)
+        or train.class_names != test.class_names
+        or train.persons != test.persons
+        or (train.vertices, train.channels) != (test.vertices, test.channels)
+    ):
+        raise ValueError(
+            f"train set {train.name!r} ({_describe(train.skeleton, train.class_names, train.persons)}) "
+            f"and test set {test.name!r} ({_describe(test.skeleton, test.class_names, test.persons)}) "
+            "do not match"
+        )
+
+
+def load_recognizer(path: str | os.PathLike) -> TrainedRecognizer:
+    """Read a recogniser written by `train_recognizer` (the .safetensors or the .json path)."""
+    path = Path(path)
+    path = path.with_suffix(".safetensors")
+    info_path = path.with_suffix(".json")
+    if not path.is_file():
+        raise CheckpointError(f"{path}: recogniser file not found")
+    if not info_path.is_file():
+        raise CheckpointError(
+            f"{info_path}: recogniser description (JSON) not found next to {path.name}"
+        )
+    try:
+        info = json.loads(info_path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{info_path}: not valid JSON ({exc})") from None
+    if not isinstance(info, dict) or info.get("format") != RECOGNIZER_FORMAT:
+        found = info.get("format") if isinstance(info, dict) else None
+        raise CheckpointError(
+            f"{info_path}: field 'format' is {found!r}, expected {RECOGNIZER_FORMAT!r}"
+        )
+    if info.get("version") != RECOGNIZER_FORMAT_VERSION:
+        raise CheckpointError(
+            f"{info_path}: format version {info.get('version')!r} is not supported "
+            f"(expected {RECOGNIZER_FORMAT_VERSION})"
+        )
+    tensors, meta = load_tensors(path)
+    if meta.get("format") != RECOGNIZER_FORMAT:
+        raise CheckpointError(
+            f"{path}: not a recogniser weights file (format {meta.get('format')!r})"
+        )
+    try:
+        cfg = RecognizerConfig(**info["recognizer"])
+        model = STGCNRecognizer(cfg)
+        model.load_state_dict(tensors)
+        skeleton = Skeleton.from_dict(info["skeleton"])
+        class_names = tuple(str(c) for c in info["class_names"])
+        persons = int(info["persons"])
+    except (KeyError, TypeError, RuntimeError, ValueError) as exc:
+        raise CheckpointError(
+            f"{path}: recogniser does not match its description ({exc})"
+        ) from None
+    builtin = BUILTIN_SKELETONS.get(skeleton.name)
+    if builtin is not None and builtin.parents == skeleton.parents:
+        skeleton = builtin
+    if (
+        len(class_names) != cfg.num_classes
+        or persons != cfg.persons
+        or skeleton.num_joints > cfg.vertices
+    ):
+        raise CheckpointError(
+            f"{path}: description is inconsistent ({len(class_names)} class names for "
+            f"{cfg.num_classes} outputs, persons {persons} vs {cfg.persons}, skeleton "
+            f"{skeleton.name} with {skeleton.num_joints} joints vs {cfg.vertices} vertices)"
+        )
+    return TrainedRecognizer(model.eval(), class_names, skeleton, persons, info, str(path))

@@ -1,0 +1,313 @@
+"""The ST-GCN recogniser, its training / files, and the evaluation (tiny configs only)."""
+
+import argparse
+import json
+
+import numpy as np
+import pytest
+import torch
+
+import core.eval_cli as eval_cli
+import core.recognition as recognition
+from core.checkpoint import CheckpointError
+from core.cli import run_subcommand
+from core.evaluation import EvaluationError, evaluate, report_markdown, split_real
+from core.models.recognizer import (
+    STANDARD_STRIDES,
+    STANDARD_WIDTHS,
+    RecognizerConfig,
+    STGCNRecognizer,
+    spatial_partitions,
+)
+from core.recognition import (
+    RecognitionConfig,
+    clip_windows,
+    dataset_hash,
+    load_recognizer,
+    make_optimizer,
+    synthetic_split,
+    train_recognizer,
+)
+from core.skeleton import NTU25, SMPL24, adjacency_from_edges
+
+TINY = dict(widths=(16, 32), strides=(1, 2), batch_size=32)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    """The machine is shared: one intra-op thread keeps these tiny models fast and polite."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def split():
+    return synthetic_split(1, train_clips_per_action=8, test_clips_per_action=6)
+
+
+@pytest.fixture(scope="module")
+def trained(split, tmp_path_factory):
+    """A tiny recogniser trained for 48 iterations on 80 synthetic clips."""
+    train, test = split
+    out = tmp_path_factory.mktemp("recognizer")
+    config = RecognitionConfig(
+        epochs=6, iterations_per_epoch=8, milestones=(5,), dropout=0.0, seed=0, **TINY
+    )
+    report = train_recognizer(train, test, out, config)
+    return out / "recognizer_synthetic_1p.safetensors", report
+
+
+# --- the network -------------------------------------------------------------------------
+
+
+def test_standard_recognizer_shapes_and_layout():
+    cfg = RecognizerConfig(num_classes=8, edges=list(NTU25.bones), persons=2)
+    assert cfg.widths == STANDARD_WIDTHS == (64, 64, 64, 64, 128, 128, 128, 256, 256, 256)
+    assert cfg.strides == STANDARD_STRIDES and cfg.strides[4] == cfg.strides[7] == 2
+    model = STGCNRecognizer(cfg).eval()
+    assert model.data_bn.num_features == 25 * 3 * 2
+    assert model.blocks[0].gcn.conv.in_channels == 6  # persons' channels concatenated
+    assert model.blocks[0].residual is None and model.blocks[1].residual is not None
+    assert model.blocks[1].tcn[2].kernel_size == (9, 1)
+    assert model.blocks[1].tcn[4].p == 0.5
+    assert len(model.edge_importance) == 10
+    assert model.edge_importance[0].shape == (3, 25, 25) and model.edge_importance[0].requires_grad
+    x = torch.randn(2, 2, 16, 25, 3)
+    with torch.no_grad():
+        feats = model.features(x)
+        logits = model(x)
+    assert feats.shape == (2, 256) and logits.shape == (2, 8)
+    with pytest.raises(ValueError, match=r"expects \(N, 2, T, 25, 3\)"):
+        model(torch.randn(2, 1, 16, 25, 3))
+
+
+def test_spatial_partition_subsets_sum_to_the_normalised_neighbourhood():
+    adjacency = NTU25.adjacency()
+    parts = spatial_partitions(adjacency, center=0)
+    assert parts.shape == (3, 25, 25)
+    hood = np.eye(25) + adjacency
+    np.testing.assert_allclose(parts.sum(0), hood / hood.sum(0, keepdims=True), atol=1e-7)
+    np.testing.assert_allclose(parts.sum((0, 1)), np.ones(25), atol=1e-6)  # columns sum to 1
+    assert np.count_nonzero(parts[0]) == 25 and np.all(np.diag(parts[0]) > 0)  # root: itself
+    assert np.count_nonzero(parts[1]) == 24 and np.count_nonzero(parts[2]) == 24
+    for child, parent in NTU25.bones:
+        assert parts[1, parent, child] > 0  # the parent is closer to the root: centripetal
+        assert parts[2, child, parent] > 0  # the child is farther: centrifugal
+    # neighbours as far from the centre as the vertex itself join the root subset
+    triangle = spatial_partitions(adjacency_from_edges(3, [(0, 1), (1, 2), (2, 0)]), center=0)
+    assert triangle[0, 2, 1] > 0 and triangle[0, 1, 2] > 0 and triangle[1, 0, 1] > 0
+    np.testing.assert_allclose(triangle.sum((0, 1)), np.ones(3), atol=1e-6)
+
+
+def test_lr_schedule_steps_once_at_10_and_50():
+    opt, sched = make_optimizer(torch.nn.Linear(2, 2), RecognitionConfig())
+    assert opt.defaults["nesterov"] and opt.defaults["momentum"] == 0.9
+    assert opt.defaults["weight_decay"] == 1e-4
+    lrs = []
+    for _ in range(80):
+        lrs.append(opt.param_groups[0]["lr"])
+        opt.step()
+        sched.step()
+    assert [lrs[e] for e in (0, 9, 10, 49, 50, 79)] == pytest.approx(
+        [0.1, 0.1, 0.01, 0.01, 0.001, 0.001]
+    )
+
+
+# --- data --------------------------------------------------------------------------------
+
+
+def test_clip_windows_are_non_overlapping_and_extend_short_clips(split):
+    _, test = split
+    ds = test
+    ds_short = type(ds)(**{**ds.__dict__, "clips": [ds.clips[0][:, :7], ds.clips[1]]})
+    ds_short.labels = ds.labels[:2]
+    windows, labels, owners = clip_windows(ds_short, frames=20)
+    n_long = ds.clips[1].shape[1] // 20
+    assert windows.shape == (1 + n_long, 1, 20, 25, 3)
+    assert owners.tolist() == [0] + [1] * n_long
+    torch.testing.assert_close(windows[0, :, :7], ds.clips[0][:, :7])
+    torch.testing.assert_close(windows[0, :, 7], ds.clips[0][:, 5])  # ping-pong back
+    torch.testing.assert_close(windows[2], ds.clips[1][:, 20:40])
+
+
+def test_synthetic_split_has_different_clips(split):
+    train, test = split
+    assert train.class_names == test.class_names and train.persons == test.persons == 1
+    assert not torch.equal(train.clips[0][:, :50], test.clips[0][:, :50])
+    assert dataset_hash(train) != dataset_hash(test)
+    assert dataset_hash(train) == dataset_hash(synthetic_split(1, 8, 1)[0])
+
+
+def test_split_real_is_disjoint_by_clip():
+    labels = np.array([0, 0, 0, 0, 0, 0, 1, 1, 1, 1])
+    owners = np.array([0, 0, 1, 2, 3, 4, 5, 6, 7, 8])
+    stats, samples = split_real(labels, owners, per_class=100, seed=0)
+    assert set(stats).isdisjoint(samples) and len(stats) + len(samples) == 10
+    assert set(owners[stats]).isdisjoint(owners[samples])
+    assert (labels[samples] == 1).sum() == 2 and (labels[samples] == 0).sum() >= 3
+
+
+# --- training and files ------------------------------------------------------------------
+
+
+def test_tiny_recognizer_learns_and_round_trips(split, trained):
+    train, test = split
+    path, report = trained
+    assert report["test_accuracy"] > 0.35  # 10 classes: chance is 0.1
+    assert [e["lr"] for e in report["log"]][4:6] == pytest.approx([0.1, 0.01])
+    info = json.loads(path.with_suffix(".json").read_text())
+    assert info["format"] == "actformer-lab/recognizer" and info["persons"] == 1
+    assert info["dataset"] == "synthetic-1p" and info["dataset_hash"] == dataset_hash(train)
+    assert info["class_names"] == list(train.class_names)
+    assert info["skeleton"]["name"] == "ntu25" and info["test_accuracy"] == report["test_accuracy"]
+    loaded = load_recognizer(path)
+    assert loaded.skeleton is NTU25 and loaded.persons == 1 and loaded.feature_dim == 32
+    windows, labels, _ = clip_windows(test)
+    assert (loaded.predict(windows) == labels.numpy()).mean() == pytest.approx(
+        report["test_accuracy_overall"]
+    )
+
+
+def test_training_is_deterministic_by_seed(split, tmp_path):
+    train, test = split
+    cfg = dict(epochs=1, iterations_per_epoch=2, **TINY)
+    state = torch.random.get_rng_state()
+    a = train_recognizer(train, test, tmp_path / "a.safetensors", RecognitionConfig(seed=3, **cfg))
+    assert torch.equal(torch.random.get_rng_state(), state)  # the caller's RNG is untouched
+    b = train_recognizer(train, test, tmp_path / "b.safetensors", RecognitionConfig(seed=3, **cfg))
+    train_recognizer(train, test, tmp_path / "c.safetensors", RecognitionConfig(seed=4, **cfg))
+    wa, wb, wc = (load_recognizer(tmp_path / f"{k}.safetensors").model.state_dict() for k in "abc")
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    untimed = [[{k: v for k, v in e.items() if k != "seconds"} for e in r["log"]] for r in (a, b)]
+    assert untimed[0] == untimed[1] and a["test_accuracy"] == b["test_accuracy"]
+    assert not all(torch.equal(wa[k], wc[k]) for k in wa)
+
+
+def test_load_recognizer_checks_the_format(trained, tmp_path):
+    path, _ = trained
+    with pytest.raises(CheckpointError, match="not found"):
+        load_recognizer(tmp_path / "missing.safetensors")
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(path.read_bytes())
+    info = json.loads(path.with_suffix(".json").read_text())
+    bad.with_suffix(".json").write_text(json.dumps({**info, "format": "actformer-lab/generator"}))
+    with pytest.raises(CheckpointError, match="expected 'actformer-lab/recognizer'"):
+        load_recognizer(bad)
+    info["recognizer"]["widths"] = [16, 64]
+    bad.with_suffix(".json").write_text(json.dumps(info))
+    with pytest.raises(CheckpointError, match="does not match its description"):
+        load_recognizer(bad)
+    with pytest.raises(CheckpointError):
+        load_recognizer(recognition.RESOURCES / "actformer_synthetic_1p.safetensors")
+
+
+# --- evaluation --------------------------------------------------------------------------
+
+
+class FakeSampler:
+    """Sampler-like: 'generates' real windows of the requested class, or of a random class."""
+
+    def __init__(self, dataset, follow_labels=True, class_names=None, persons=None, skeleton=None):
+        windows, labels, _ = clip_windows(dataset)
+        self.pool = [windows[labels == c] for c in range(dataset.num_classes)]
+        self.follow = follow_labels
+        self.class_names = class_names or dataset.class_names
+        self.persons = persons or dataset.persons
+        self.skeleton = skeleton or dataset.skeleton
+        self.source = "fake-following" if follow_labels else "fake-ignoring"
+
+    def latents(self, seeds):
+        return torch.tensor(seeds)
+
+    def generator(self, z, labels):
+        out = []
+        for seed, label in zip(z.tolist(), labels.tolist(), strict=True):
+            rng = np.random.default_rng(seed)
+            c = label if self.follow else int(rng.integers(len(self.pool)))
+            out.append(self.pool[c][int(rng.integers(len(self.pool[c])))])
+        return torch.stack(out)
+
+
+def test_generator_ignoring_labels_scores_worse(split, trained):
+    train, test = split
+    recognizer = load_recognizer(trained[0])
+    kw = dict(per_class=8, repeats=3, seed=0, single_person_recognizer=recognizer)
+    good = evaluate(FakeSampler(train, True), recognizer, test, **kw)
+    bad = evaluate(FakeSampler(train, False), recognizer, test, **kw)
+    g, b = good["generated"], bad["generated"]
+    assert g["accuracy"] > b["accuracy"] + 0.2
+    assert g["fid_m"] > 0 and b["fid_m"] > 1.5 * g["fid_m"]
+    assert good["real"] == bad["real"]  # the reference does not depend on the generator
+    assert good["sizes"]["generated"] == 80 and good["feature_dim"] == 32
+    assert np.isfinite(g["fid_a"]) and np.isfinite(b["fid_a"])  # FID_w-like: marginals agree
+    assert good["notes"] and "n ≤ d" in good["notes"][0]
+    assert json.loads(json.dumps(good)) == good
+    again = evaluate(FakeSampler(train, True), recognizer, test, **kw)
+    assert again == good
+    table = report_markdown(good)
+    assert "| Generated |" in table and "| Real (reference) |" in table and "| walk |" in table
+
+
+def test_mismatched_recognizer_is_refused_naming_both(split, trained):
+    train, _ = split
+    recognizer = load_recognizer(trained[0])
+    other = FakeSampler(train, class_names=("a", "b"), persons=2, skeleton=SMPL24)
+    with pytest.raises(EvaluationError) as err:
+        evaluate(other, recognizer, train, per_class=2)
+    message = str(err.value)
+    assert "recognizer_synthetic_1p" in message and "fake-following" in message
+    assert "skeleton ntu25 vs smpl24" in message and "1 vs 2 person(s)" in message
+    assert "10 vs 2 classes" in message
+
+
+# --- command line ------------------------------------------------------------------------
+
+
+def _parse(argv):
+    parser = argparse.ArgumentParser()
+    eval_cli.add_evaluation_subcommands(parser.add_subparsers(dest="command"))
+    return parser.parse_args(argv)
+
+
+def test_cli_reports_a_missing_default_recognizer(monkeypatch, tmp_path, capsys):
+    monkeypatch.setattr(recognition, "RESOURCES", tmp_path)
+    args = _parse(["evaluate", "--recognizer", "default", "--out", str(tmp_path / "r.json")])
+    assert run_subcommand(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "no default recogniser for 1 person(s)" in err
+    assert "recognizer_synthetic_1p.safetensors" in err
+    args = _parse(["evaluate", "--recognizer", "x.safetensors", "--out", str(tmp_path / "r.txt")])
+    assert run_subcommand(args) == 2
+    assert "must be a .json" in capsys.readouterr().err
+
+
+def test_cli_evaluate_writes_the_report(monkeypatch, split, trained, tmp_path, capsys):
+    train, test = split
+    monkeypatch.setattr(eval_cli, "_real_datasets", lambda data, persons, which=None: test)
+    out = tmp_path / "report.json"
+    args = _parse(
+        ["evaluate", "--checkpoint", "default", "--recognizer", str(trained[0]),
+         "--per-class", "4", "--repeats", "2", "--no-progress", "--out", str(out)]
+    )  # fmt: skip
+    assert run_subcommand(args) == 0
+    printed = capsys.readouterr().out
+    result = json.loads(out.read_text())
+    assert result["sizes"]["generated"] == 40 and result["real_split"] == "test"
+    assert "| Generated |" in printed and f"wrote {out}" in printed
+
+
+def test_cli_train_recognizer_writes_the_default_named_files(monkeypatch, split, tmp_path, capsys):
+    small_test = type(split[1])(**{**split[1].__dict__})
+    small_test.clips, small_test.labels = split[1].clips[::6], split[1].labels[::6]  # 1 per class
+    monkeypatch.setattr(eval_cli, "_real_datasets", lambda data, persons: (split[0], small_test))
+    args = _parse(["train-recognizer", "--persons", "1", "--epochs", "0", "--out", str(tmp_path)])
+    assert run_subcommand(args) == 0
+    assert "test accuracy" in capsys.readouterr().out
+    loaded = load_recognizer(tmp_path / "recognizer_synthetic_1p.safetensors")
+    assert loaded.config.widths == STANDARD_WIDTHS and loaded.info["training"]["epochs"] == 0
+    args = _parse(["train-recognizer", "--data", "ntu", "--out", str(tmp_path)])
+    monkeypatch.undo()
+    assert run_subcommand(args) == 2
+    assert "unknown dataset 'ntu'" in capsys.readouterr().err
