@@ -52,6 +52,13 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--bf16", action="store_true", help="bfloat16 autocast")
     t.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:1 ...")
     t.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    ablation = t.add_argument_group("ablations (paper Tables 3-5)")
+    ablation.add_argument("--positional-encoding", default="factored",
+                          choices=("factored", "independent", "sinusoidal"))  # fmt: skip
+    ablation.add_argument("--interaction", default="iformer", choices=("iformer", "concat"))
+    ablation.add_argument("--unshared-latent", action="store_true", help="one z per person")
+    ablation.add_argument("--prior", default="gp", choices=("gp", "gaussian"))
+    ablation.add_argument("--single-length-scale", type=float, default=None, metavar="L")
     t.set_defaults(func=cmd_train)
 
     a = sub.add_parser("actions", help="list the actions a checkpoint knows")
@@ -106,6 +113,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from core.data.dataset import load_dataset
+    from core.models.generator import GeneratorConfig
     from core.training import TRAINING_STATE, Trainer, TrainingConfig
 
     if args.threads:
@@ -135,8 +143,19 @@ def cmd_train(args: argparse.Namespace) -> int:
             permute_persons=not args.no_person_permutation,
             bf16=args.bf16,
             device=args.device,
+            prior=args.prior,
+            single_length_scale=args.single_length_scale,
         )
-        trainer = Trainer(dataset, out, config)
+        generator_config = GeneratorConfig(
+            num_classes=dataset.num_classes,
+            vertices=dataset.vertices,
+            channels=dataset.channels,
+            persons=dataset.persons,
+            positional_encoding=args.positional_encoding,
+            interaction=args.interaction,
+            shared_latent=not args.unshared_latent,
+        )
+        trainer = Trainer(dataset, out, config, generator_config)
         if args.resume:
             trainer.resume()
         show = trainer.rank == 0

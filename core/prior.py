@@ -128,8 +128,16 @@ class GaussianProcessPrior:
             return np.eye(self.frames)
         return squared_exponential_kernel(self.frames, float(self.length_scales[channel]))
 
-    def sample(self, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
-        """Draw ``(n, frames, channels)`` float32 latents (CPU)."""
+    def sample(
+        self, n: int, generator: torch.Generator | None = None, persons: int | None = None
+    ) -> torch.Tensor:
+        """Draw ``(n, frames, channels)`` float32 latents (CPU).
+
+        With ``persons``, draw independently per person: ``(n, persons, frames, channels)``
+        (the unshared-latent ablation).
+        """
+        if persons is not None:
+            return self.sample(n * persons, generator).view(n, persons, self.frames, -1)
         white = torch.randn(n, self.channels, self.frames, generator=generator)
         if self.kind == "gaussian":
             return white.transpose(1, 2).contiguous()

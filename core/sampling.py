@@ -121,9 +121,16 @@ class MotionSampler:
             )
 
     def prior(self, length_scales=None, frames: int | None = None) -> GaussianProcessPrior:
+        """The latent prior; without ``length_scales``, the one the model was trained with."""
+        training = self.info.get("training", {})
+        if length_scales is None:
+            length_scales = training.get("single_length_scale")
         try:
             return GaussianProcessPrior(
-                frames or self.config.frames, self.config.latent_channels, length_scales
+                frames or self.config.frames,
+                self.config.latent_channels,
+                length_scales,
+                kind=training.get("prior", "gp"),
             )
         except ValueError as exc:
             raise SamplingError(f"invalid length-scales: {exc}") from None
@@ -133,10 +140,9 @@ class MotionSampler:
     ) -> torch.Tensor:
         """``(n, T, C0)`` (or ``(n, P, T, C0)`` with unshared latents), one draw per seed."""
         prior = self.prior(length_scales, frames)
-        per_sample = 1 if self.config.shared_latent else self.persons
-        draws = [prior.sample(per_sample, torch.Generator().manual_seed(int(s))) for s in seeds]
-        z = torch.stack(draws)  # (n, per_sample, T, C0)
-        return z[:, 0] if self.config.shared_latent else z
+        persons = None if self.config.shared_latent else self.persons
+        draws = [prior.sample(1, torch.Generator().manual_seed(int(s)), persons) for s in seeds]
+        return torch.cat(draws)
 
     @torch.no_grad()
     def decode(self, z: torch.Tensor, labels: torch.Tensor) -> np.ndarray:

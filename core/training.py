@@ -67,6 +67,7 @@ class TrainingConfig:
     bf16: bool = False
     device: str = "auto"
     prior: str = "gp"  # or "gaussian" (ablation)
+    single_length_scale: float | None = None  # one length-scale for all channels (ablation)
 
     def __post_init__(self) -> None:
         self.betas = tuple(float(b) for b in self.betas)  # YAML/JSON ints break Adam
@@ -167,7 +168,10 @@ class Trainer:
         self.g_opt = torch.optim.Adam(self.generator.parameters(), config.lr, config.betas)
         self.d_opt = torch.optim.Adam(self.discriminator.parameters(), config.lr, config.betas)
         self.prior = GaussianProcessPrior(
-            self.g_config.frames, self.g_config.latent_channels, kind=config.prior
+            self.g_config.frames,
+            self.g_config.latent_channels,
+            length_scales=config.single_length_scale,
+            kind=config.prior,
         )
         self.sampler = WindowSampler(
             dataset,
@@ -208,10 +212,7 @@ class Trainer:
 
     def _noise(self, n: int) -> tuple[torch.Tensor, torch.Tensor]:
         cfg = self.g_config
-        count = n if cfg.shared_latent else n * cfg.persons
-        z = self.prior.sample(count, generator=self.noise)
-        if not cfg.shared_latent:
-            z = z.view(n, cfg.persons, cfg.frames, cfg.latent_channels)
+        z = self.prior.sample(n, self.noise, persons=None if cfg.shared_latent else cfg.persons)
         labels = torch.randint(cfg.num_classes, (n,), generator=self.noise)
         return z, labels
 

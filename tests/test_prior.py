@@ -67,3 +67,12 @@ def test_factors_are_cached():
 def test_invalid_length_scales(scales, message):
     with pytest.raises(ValueError, match=message):
         GaussianProcessPrior(frames=10, channels=8, length_scales=scales)
+
+
+def test_independent_draw_per_person():
+    prior = GaussianProcessPrior(frames=10, channels=4)
+    per_person = prior.sample(3, torch.Generator().manual_seed(0), persons=2)
+    assert per_person.shape == (3, 2, 10, 4)
+    assert not torch.equal(per_person[:, 0], per_person[:, 1])
+    flat = prior.sample(6, torch.Generator().manual_seed(0))
+    assert torch.equal(per_person.reshape(6, 10, 4), flat)

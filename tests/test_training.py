@@ -156,3 +156,26 @@ def test_baked_sampler_matches_trained_generator(tmp_path):
         expected = trainer.generator(z, labels)
         assert torch.allclose(sampler.generator(z, labels), expected, atol=1e-6)
     assert not any("parametrizations" in k for k in sampler.generator.state_dict())
+
+
+@pytest.mark.parametrize(
+    "overrides, config",
+    [
+        ({"shared_latent": False}, {}),
+        ({"interaction": "concat"}, {}),
+        ({"positional_encoding": "sinusoidal"}, {"prior": "gaussian"}),
+        ({}, {"single_length_scale": 5.0}),
+    ],
+)
+def test_ablations_train_and_sample(tmp_path, overrides, config):
+    ds = toy_dataset()
+    settings = dict(iterations=1, batch_size=4, **config)
+    Trainer(ds, tmp_path, TrainingConfig(**settings),
+            generator_config=small_generator_config(ds, **overrides),
+            discriminator_widths=SMALL_D_WIDTHS).run()  # fmt: skip
+    sampler = MotionSampler.load(tmp_path / "model.safetensors")
+    prior = sampler.prior()
+    assert prior.kind == config.get("prior", "gp")
+    if "single_length_scale" in config:
+        assert (prior.length_scales == 5.0).all()
+    assert sampler.sample("class0", seed=1).joints.shape == (2, 16, 25, 3)
