@@ -102,7 +102,10 @@ class SelfAttention(nn.Module):
         def split(t: torch.Tensor) -> torch.Tensor:  # (b, s, w) -> (b, heads, s, w / heads)
             return t.view(b, s, self.heads, w // self.heads).transpose(1, 2)
 
-        q, k, v = split(self.q(x)), split(self.k(x)), split(self.v(x))
+        # One matmul for the three projections (each keeps its own spectral norm).
+        weight = torch.cat([self.q.weight, self.k.weight, self.v.weight])
+        bias = torch.cat([self.q.bias, self.k.bias, self.v.bias])
+        q, k, v = (split(t) for t in F.linear(x, weight, bias).split(w, dim=-1))
         # Over a handful of persons (the I-Former) the plain "math" kernel beats the fused one.
         backend = SDPBackend.MATH if s <= SHORT_SEQUENCE else SDPBackend.FLASH_ATTENTION
         with sdpa_kernel([backend, SDPBackend.MATH]):
