@@ -68,10 +68,15 @@ def squared_exponential_kernel(frames: int, length_scale: float) -> np.ndarray:
     return np.exp(-(((steps[:, None] - steps[None, :]) / length_scale) ** 2))
 
 
-def kernel_factor(frames: int, length_scale: float) -> np.ndarray:
-    """A ``(frames, frames)`` matrix F with ``F @ F.T == K`` (eigen-based; K may be singular)."""
-    eigenvalues, eigenvectors = np.linalg.eigh(squared_exponential_kernel(frames, length_scale))
-    return eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None))[None, :]
+def kernel_factors(frames: int, length_scales: np.ndarray) -> torch.Tensor:
+    """``(n, frames, frames)`` float64 matrices F with ``F @ F.T == K(l)``, one per scale.
+
+    Eigen-based, so nearly singular kernels (long length-scales) are fine; one batched
+    decomposition for all scales.
+    """
+    kernels = np.stack([squared_exponential_kernel(frames, float(s)) for s in length_scales])
+    eigenvalues, eigenvectors = torch.linalg.eigh(torch.from_numpy(kernels))
+    return eigenvectors * eigenvalues.clamp_min(0.0).sqrt()[:, None, :]
 
 
 _FACTOR_CACHE: OrderedDict[tuple, torch.Tensor] = OrderedDict()
@@ -82,8 +87,8 @@ def _cached_factors(frames: int, length_scales: np.ndarray) -> torch.Tensor:
     key = (frames, tuple(np.round(length_scales, 12).tolist()))
     factors = _FACTOR_CACHE.get(key)
     if factors is None:
-        by_scale = {s: kernel_factor(frames, s) for s in set(key[1])}
-        factors = torch.from_numpy(np.stack([by_scale[s] for s in key[1]])).float()
+        unique, index = np.unique(np.asarray(key[1]), return_inverse=True)
+        factors = kernel_factors(frames, unique)[torch.from_numpy(index)].float()
         _FACTOR_CACHE[key] = factors
         if len(_FACTOR_CACHE) > _FACTOR_CACHE_SIZE:
             _FACTOR_CACHE.popitem(last=False)

@@ -2,7 +2,12 @@ import numpy as np
 import pytest
 import torch
 
-from core.prior import GaussianProcessPrior, LengthScaleSpectrum, squared_exponential_kernel
+from core.prior import (
+    GaussianProcessPrior,
+    LengthScaleSpectrum,
+    kernel_factors,
+    squared_exponential_kernel,
+)
 
 
 def test_default_spectrum_matches_formula():
@@ -76,3 +81,10 @@ def test_independent_draw_per_person():
     assert not torch.equal(per_person[:, 0], per_person[:, 1])
     flat = prior.sample(6, torch.Generator().manual_seed(0))
     assert torch.equal(per_person.reshape(6, 10, 4), flat)
+
+
+def test_kernel_factors_reproduce_kernels():
+    scales = np.array([0.5, 7.0, 100.0])
+    factors = kernel_factors(40, scales).numpy()
+    for f, s in zip(factors, scales, strict=True):
+        np.testing.assert_allclose(f @ f.T, squared_exponential_kernel(40, s), atol=1e-10)
