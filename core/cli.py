@@ -13,6 +13,7 @@ from pathlib import Path
 
 from core.checkpoint import CheckpointError
 from core.convert import add_convert_subcommand
+from core.data.prepare import add_prepare_subcommand
 from core.eval_cli import add_evaluation_subcommands
 from core.motion import MotionFileError
 from core.prior import LengthScaleSpectrum
@@ -68,6 +69,7 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
 
     add_convert_subcommand(sub)
     add_evaluation_subcommands(sub)
+    add_prepare_subcommand(sub)
 
 
 def run_subcommand(args: argparse.Namespace) -> int:

@@ -158,7 +158,7 @@ class Trainer:
         self.d_config = DiscriminatorConfig(
             num_classes=dataset.num_classes,
             vertices=dataset.vertices,
-            edges=list(dataset.skeleton.bones),
+            edges=list(dataset.metadata.get("graph_edges", dataset.skeleton.bones)),
             channels=dataset.channels,
             persons=dataset.persons,
             **({"widths": discriminator_widths} if discriminator_widths else {}),
@@ -330,7 +330,8 @@ class Trainer:
             generator=self.g_config.to_dict(),
             discriminator=self.d_config.to_dict(),
             training=asdict(self.config),
-            extra=dict(ds.metadata),
+            # scalar facts only (clip name lists and per-clip tensors stay in the dataset)
+            extra={k: v for k, v in ds.metadata.items() if isinstance(v, (str, int, float, bool))},
         )
 
     def _write_run_info(self) -> None:

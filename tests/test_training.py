@@ -179,3 +179,11 @@ def test_ablations_train_and_sample(tmp_path, overrides, config):
     if "single_length_scale" in config:
         assert (prior.length_scales == 5.0).all()
     assert sampler.sample("class0", seed=1).joints.shape == (2, 16, 25, 3)
+
+
+def test_run_files_keep_only_scalar_dataset_metadata(tmp_path):
+    ds = toy_dataset()
+    ds.metadata = {"source": "cache", "split": "train", "origins": torch.zeros(3), "names": ["a"]}
+    make_trainer(tmp_path, iterations=1, dataset=ds).run()
+    extra = json.loads((tmp_path / "run.json").read_text())["extra"]
+    assert extra == {"source": "cache", "split": "train"}

@@ -95,12 +95,27 @@ class MotionDataset:
 
 
 def load_dataset(spec: str, persons: int, seed: int = 0) -> MotionDataset:
-    """Resolve a ``--data`` argument. ``"synthetic"`` builds the embedded procedural dataset."""
+    """Resolve a ``--data`` argument.
+
+    ``"synthetic"`` builds the embedded procedural dataset; ``DIR`` or ``DIR:SPLIT`` names a
+    cache folder written by ``main.py prepare`` (``DIR`` alone: its ``train`` split).
+    """
     if spec == "synthetic":
         return synthetic_dataset(persons=persons, seed=seed)
+    from core.data.cache import load_cache, resolve_cache_spec
+
+    cache = resolve_cache_spec(spec)
+    if cache is not None:
+        dataset = load_cache(*cache)
+        if dataset.persons != persons:
+            raise ValueError(
+                f"{cache[0]}: the cache holds {dataset.persons}-person clips, "
+                f"expected {persons} (pass --persons {dataset.persons})"
+            )
+        return dataset
     raise ValueError(
-        f"unknown dataset {spec!r}; available: 'synthetic' (prepared caches come with the data "
-        "loaders)"
+        f"unknown dataset {spec!r}; expected 'synthetic' or a cache folder (DIR or DIR:SPLIT) "
+        "written by 'main.py prepare'"
     )
 
 

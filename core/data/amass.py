@@ -1,0 +1,434 @@
+"""AMASS motions and BABEL action labels → SMPL 6D + translation clips and joint positions.
+
+AMASS (one ``.npz`` per sequence, as released)
+    ``poses`` (T, 156) SMPL-H axis-angle (also accepted: (T, 72) SMPL, (T, 165) SMPL-X),
+    ``trans`` (T, 3) metres, ``mocap_framerate`` (or ``mocap_frame_rate``) frames per second;
+    the world frame is Z up. Other fields (``betas``, ``gender``, ``dmpls``) are not read.
+    The poses are truncated to SMPL: the first 66 values (root + 21 body joints) and 6 zeros
+    for SMPL's two hand joints.
+
+Resampling to 30 fps
+    Output frame k samples time ``k / 30`` s while it lies within the sequence. Rotations
+    are interpolated by quaternion slerp between the two neighbouring source frames (for an
+    integer rate ratio, e.g. 120 → 30, every output frame is an exact source frame);
+    translations linearly.
+
+Frames
+    AMASS is Z up; everything is rotated to Y up by ``(x, y, z) → (x, z, -y)`` (a rotation of
+    −90° about X), applied to the root orientation and the translation. The root joint's
+    position is ``trans + rest_pelvis`` (SMPL rotates the body about its pelvis).
+
+Representation (``C = 6, V = 25``)
+    Vertices 0–23: each SMPL joint's rotation relative to its parent, in 6D; vertex 24: the
+    root (pelvis) position, horizontal components centred on the clip's mean, in its first
+    three channels (the rest zero). Joint positions come from forward kinematics with a
+    fixed rest skeleton (`load_rest_joints`, ``resources/smpl_rest_joints.json`` by default).
+
+BABEL (``train.json``, ``val.json``, ... as released)
+    ``{babel_sid: {"feat_p": "<AMASS path of the .npz>", "dur": seconds,
+    "seq_ann": {"labels": [{"act_cat": [...], ...}]},
+    "frame_ann": {"labels": [{"act_cat": [...], "start_t": s, "end_t": e, ...}]} | null}}``.
+    A sequence with frame annotations gives one segment per frame label, frames
+    ``round(start_t · 30) … round(end_t · 30) − 1`` (rounded half up); one whose ``frame_ann`` is null gives
+    one segment over the whole sequence with its sequence labels.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from core.representations import forward_kinematics, rest_offsets_from_joints
+from core.rotations import axis_angle_to_matrix, matrix_to_rot6d
+from core.skeleton import SMPL24
+
+TARGET_FPS = 30.0
+SMPL_POSE_VALUES = 72
+BODY_POSE_VALUES = 66  # root + 21 body joints; SMPL-H and SMPL-X share this prefix
+ACCEPTED_POSE_WIDTHS = (72, 156, 165)
+RESOURCES = Path(__file__).resolve().parents[2] / "resources"
+REST_JOINTS_FILE = RESOURCES / "smpl_rest_joints.json"
+
+
+class AMASSError(ValueError):
+    """An AMASS ``.npz`` does not follow the released layout."""
+
+
+class BABELError(ValueError):
+    """A BABEL label file does not follow the released layout."""
+
+
+# --- coordinate frames -----------------------------------------------------------------------
+
+# Proper rotations that take the named up axis to +Y.
+UP_AXIS_TO_Y_UP = {
+    "y": np.eye(3),
+    "-y": np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]]),  # 180° about X
+    "z": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),  # (x, y, z) → (x, z, -y)
+    "-z": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),  # (x, y, z) → (x, -z, y)
+}
+
+
+def up_axis_rotation(up_axis: str) -> np.ndarray:
+    try:
+        return UP_AXIS_TO_Y_UP[up_axis]
+    except KeyError:
+        raise ValueError(
+            f"up axis must be one of {', '.join(UP_AXIS_TO_Y_UP)}, got {up_axis!r}"
+        ) from None
+
+
+def detect_up_axis(up_vectors: np.ndarray) -> str:
+    """The axis (``y``, ``-y``, ``z``, ``-z``) along which ``(n, 3)`` body-up vectors (e.g.
+    head − pelvis) point on average."""
+    mean = np.asarray(up_vectors, dtype=np.float64).reshape(-1, 3).mean(0)
+    axis = 1 if abs(mean[1]) >= abs(mean[2]) else 2
+    name = "y" if axis == 1 else "z"
+    return name if mean[axis] >= 0 else f"-{name}"
+
+
+# --- rest skeleton and forward kinematics ----------------------------------------------------
+
+
+def load_rest_joints(path: str | os.PathLike | None = None) -> np.ndarray:
+    """``(24, 3)`` SMPL rest joint positions in metres (SMPL's template frame, Y up).
+
+    The JSON holds ``{"joint_names": [24 names in SMPL order], "joints": [[x, y, z], ...]}``.
+    """
+    path = Path(path) if path is not None else REST_JOINTS_FILE
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+        joints = np.asarray(info["joints"], dtype=np.float64)
+        names = tuple(info.get("joint_names", SMPL24.joint_names))
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(
+            f"{path}: expected a JSON rest skeleton with 24 'joints' ({exc})"
+        ) from None
+    if joints.shape != (24, 3) or not np.isfinite(joints).all():
+        raise ValueError(f"{path}: 'joints' has shape {joints.shape}, expected (24, 3) finite")
+    if names != SMPL24.joint_names:
+        raise ValueError(f"{path}: 'joint_names' must list the 24 SMPL joints in SMPL order")
+    return joints
+
+
+def smpl_features(
+    poses: np.ndarray,
+    root_position: np.ndarray,
+    rest_joints: np.ndarray,
+    to_y_up: np.ndarray | None = None,
+    centre: bool = True,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """SMPL axis-angle poses → (6D + translation, joint positions, removed origin).
+
+    Args:
+        poses: ``(T, 72)`` axis-angle, SMPL joint order.
+        root_position: ``(T, 3)`` world position of the pelvis (before ``to_y_up``).
+        rest_joints: ``(24, 3)`` rest skeleton.
+        to_y_up: ``(3, 3)`` rotation applied to the world (root orientation and position).
+        centre: subtract the mean horizontal (x, z) root position from the translation.
+    Returns:
+        ``(T, 25, 6)`` float32 representation, ``(T, 24, 3)`` float32 joints (world, Y up,
+        not centred), ``(3,)`` origin with ``joints ≈ FK(representation) + origin``.
+    """
+    frames = poses.shape[0]
+    aa = torch.from_numpy(np.asarray(poses, dtype=np.float64).reshape(frames, 24, 3))
+    rot = axis_angle_to_matrix(aa)  # (T, 24, 3, 3)
+    root_position = np.asarray(root_position, dtype=np.float64)
+    if to_y_up is not None:
+        c = torch.from_numpy(np.asarray(to_y_up, dtype=np.float64))
+        rot = torch.cat([(c @ rot[:, 0])[:, None], rot[:, 1:]], dim=1)
+        root_position = root_position @ np.asarray(to_y_up, dtype=np.float64).T
+    offsets = rest_offsets_from_joints(
+        torch.from_numpy(np.asarray(rest_joints, np.float64)), SMPL24
+    )
+    joints = forward_kinematics(rot, offsets, torch.from_numpy(root_position), SMPL24).numpy()
+    origin = np.zeros(3)
+    if centre and frames:
+        origin[[0, 2]] = root_position[:, [0, 2]].mean(0)
+    translation = np.zeros((frames, 1, 6))
+    translation[:, 0, :3] = root_position - origin
+    rep = np.concatenate([matrix_to_rot6d(rot).numpy(), translation], axis=1)
+    return rep.astype(np.float32), joints.astype(np.float32), origin.astype(np.float32)
+
+
+def bone_lengths_of(joints: np.ndarray) -> np.ndarray:
+    """``(P, T, J, 3)`` → ``(P, J)`` mean bone lengths (SMPL hierarchy; root 0)."""
+    parents = np.array([max(p, 0) for p in SMPL24.parents])
+    return np.linalg.norm(joints - joints[..., parents, :], axis=-1).mean(-2)
+
+
+# --- AMASS ------------------------------------------------------------------------------------
+
+
+@dataclass
+class SMPLSequence:
+    """Axis-angle SMPL poses ``(T, 72)``, translation ``(T, 3)`` metres, frame rate."""
+
+    poses: np.ndarray
+    trans: np.ndarray
+    fps: float
+    source: str = "<array>"
+
+    @property
+    def num_frames(self) -> int:
+        return self.poses.shape[0]
+
+
+def truncate_to_smpl(poses: np.ndarray) -> np.ndarray:
+    """SMPL-H / SMPL-X / SMPL ``(T, D)`` → SMPL ``(T, 72)``: first 66 values + 6 zeros."""
+    poses = np.asarray(poses, dtype=np.float64)
+    out = np.zeros((poses.shape[0], SMPL_POSE_VALUES))
+    out[:, :BODY_POSE_VALUES] = poses[:, :BODY_POSE_VALUES]
+    return out
+
+
+def read_amass_npz(path: str | os.PathLike) -> SMPLSequence:
+    """Read one AMASS sequence (``allow_pickle=False``; SMPL-H truncated to SMPL)."""
+    path = Path(path)
+    try:
+        npz = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise AMASSError(f"{path}: file not found") from None
+    except Exception as exc:  # noqa: BLE001 - numpy raises many types for bad archives
+        raise AMASSError(f"{path}: not a readable .npz file ({exc})") from None
+    with npz:
+        files = set(npz.files)
+        rate_key = next((k for k in ("mocap_framerate", "mocap_frame_rate") if k in files), None)
+        missing = [k for k in ("poses", "trans") if k not in files] + (
+            [] if rate_key else ["mocap_framerate"]
+        )
+        if missing:
+            raise AMASSError(f"{path}: missing field(s) {', '.join(missing)}; expected poses "
+                             "(T, 156), trans (T, 3) and mocap_framerate")  # fmt: skip
+        try:
+            poses = np.asarray(npz["poses"], dtype=np.float64)
+            trans = np.asarray(npz["trans"], dtype=np.float64)
+            fps = float(npz[rate_key])
+        except (ValueError, TypeError) as exc:
+            raise AMASSError(f"{path}: unreadable fields ({exc})") from None
+    if poses.ndim != 2 or poses.shape[1] not in ACCEPTED_POSE_WIDTHS:
+        raise AMASSError(f"{path}: field 'poses' has shape {poses.shape}, expected (T, 156) "
+                         "(SMPL-H), (T, 72) or (T, 165)")  # fmt: skip
+    if trans.shape != (poses.shape[0], 3):
+        raise AMASSError(
+            f"{path}: field 'trans' has shape {trans.shape}, expected ({poses.shape[0]}, 3)"
+        )
+    if not (math.isfinite(fps) and fps > 0):
+        raise AMASSError(f"{path}: field '{rate_key}' is {fps}, expected a positive frame rate")
+    if not (np.isfinite(poses).all() and np.isfinite(trans).all()):
+        raise AMASSError(f"{path}: 'poses' or 'trans' holds non-finite values")
+    if poses.shape[0] == 0:
+        raise AMASSError(f"{path}: no frames")
+    return SMPLSequence(truncate_to_smpl(poses), trans, fps, str(path))
+
+
+def _quaternions(aa: np.ndarray) -> np.ndarray:
+    """``(..., 3)`` axis-angle → ``(..., 4)`` unit quaternions (w, x, y, z)."""
+    angle = np.linalg.norm(aa, axis=-1, keepdims=True)
+    half = angle / 2
+    scale = np.where(angle > 1e-12, np.sin(half) / np.maximum(angle, 1e-12), 0.5)
+    return np.concatenate([np.cos(half), aa * scale], axis=-1)
+
+
+def _axis_angle(q: np.ndarray) -> np.ndarray:
+    q = np.where(q[..., :1] < 0, -q, q)
+    sin_half = np.linalg.norm(q[..., 1:], axis=-1, keepdims=True)
+    angle = 2 * np.arctan2(sin_half, q[..., :1])
+    scale = np.where(sin_half > 1e-12, angle / np.maximum(sin_half, 1e-12), 2.0)
+    return q[..., 1:] * scale
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Spherical interpolation of unit quaternions ``(..., 4)``, weights ``(...)`` in [0, 1]
+    (the shorter arc)."""
+    dot = (q0 * q1).sum(-1, keepdims=True)
+    q1 = np.where(dot < 0, -q1, q1)
+    dot = np.abs(dot).clip(0, 1)
+    w = w[..., None]
+    theta = np.arccos(dot)
+    sin = np.sin(theta)
+    near = sin < 1e-6
+    safe = np.where(near, 1.0, sin)
+    a = np.where(near, 1 - w, np.sin((1 - w) * theta) / safe)
+    b = np.where(near, w, np.sin(w * theta) / safe)
+    q = a * q0 + b * q1
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def resample_smpl(sequence: SMPLSequence, fps: float = TARGET_FPS) -> SMPLSequence:
+    """Slerp joint rotations / interpolate translation onto the ``k / fps`` time grid."""
+    frames = sequence.num_frames
+    if abs(sequence.fps - fps) <= 1e-9 * fps or frames <= 1:
+        return SMPLSequence(sequence.poses.copy(), sequence.trans.copy(), fps, sequence.source)
+    count = int(math.floor((frames - 1) * fps / sequence.fps + 1e-9)) + 1
+    src = np.arange(count) * (sequence.fps / fps)
+    i0 = np.clip(np.floor(src + 1e-9).astype(np.int64), 0, frames - 1)
+    i1 = np.minimum(i0 + 1, frames - 1)
+    w = np.clip(src - i0, 0.0, 1.0)
+    w = np.where(w < 1e-9, 0.0, w)
+    q = _quaternions(sequence.poses.reshape(frames, 24, 3))
+    qi = slerp(q[i0], q[i1], np.repeat(w[:, None], 24, axis=1))
+    poses = _axis_angle(qi).reshape(count, SMPL_POSE_VALUES)
+    exact = w == 0.0  # keep exact source frames bit for bit
+    poses[exact] = sequence.poses[i0[exact]]
+    trans = sequence.trans[i0] + (sequence.trans[i1] - sequence.trans[i0]) * w[:, None]
+    return SMPLSequence(poses, trans, fps, sequence.source)
+
+
+def amass_features(
+    sequence: SMPLSequence, rest_joints: np.ndarray, centre: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`smpl_features` for an AMASS sequence (Z up → Y up, root = trans + rest pelvis)."""
+    root = sequence.trans + rest_joints[0]
+    return smpl_features(sequence.poses, root, rest_joints, UP_AXIS_TO_Y_UP["z"], centre)
+
+
+# --- BABEL -------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BabelSegment:
+    start_t: float
+    end_t: float
+    categories: tuple[str, ...]
+
+
+@dataclass
+class BabelSequence:
+    babel_sid: str
+    feat_p: str
+    duration: float
+    segments: list[BabelSegment]
+    source: str
+
+
+def _labels(entry: dict, key: str, where: str) -> list[dict] | None:
+    ann = entry.get(key)
+    if ann is None:
+        return None
+    if not isinstance(ann, dict) or not isinstance(ann.get("labels"), list):
+        raise BABELError(f"{where}: field {key!r} must be null or an object with a 'labels' list")
+    return ann["labels"]
+
+
+def _categories(label: dict, where: str) -> tuple[str, ...]:
+    cats = label.get("act_cat")
+    if cats is None:
+        return ()
+    if not isinstance(cats, list) or not all(isinstance(c, str) for c in cats):
+        raise BABELError(f"{where}: 'act_cat' must be a list of category names, got {cats!r}")
+    return tuple(cats)
+
+
+def _seconds(label: dict, key: str, where: str) -> float:
+    value = label.get(key)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise BABELError(f"{where}: {key!r} must be a number of seconds, got {value!r}")
+    return float(value)
+
+
+def read_babel_json(path: str | os.PathLike) -> list[BabelSequence]:
+    """Parse one BABEL label file into sequences and their labelled segments."""
+    path = Path(path)
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise BABELError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise BABELError(f"{path}: not a readable JSON file ({exc})") from None
+    if not isinstance(raw, dict):
+        raise BABELError(f"{path}: expected an object {{babel_sid: sequence}}")
+    out = []
+    for sid, entry in raw.items():
+        where = f"{path}: sequence {sid}"
+        if not isinstance(entry, dict):
+            raise BABELError(f"{where}: expected an object")
+        feat_p = entry.get("feat_p")
+        if not isinstance(feat_p, str) or not feat_p:
+            raise BABELError(f"{where}: 'feat_p' must be the AMASS path of the sequence")
+        duration = _seconds(entry, "dur", where)
+        segments = []
+        frame_labels = _labels(entry, "frame_ann", where)
+        if frame_labels is not None:
+            for i, label in enumerate(frame_labels):
+                w = f"{where}: frame_ann label {i}"
+                if not isinstance(label, dict):
+                    raise BABELError(f"{w}: expected an object")
+                start, end = _seconds(label, "start_t", w), _seconds(label, "end_t", w)
+                segments.append(BabelSegment(start, end, _categories(label, w)))
+        else:
+            seq_labels = _labels(entry, "seq_ann", where) or []
+            cats: list[str] = []
+            for i, label in enumerate(seq_labels):
+                if not isinstance(label, dict):
+                    raise BABELError(f"{where}: seq_ann label {i}: expected an object")
+                cats += [
+                    c for c in _categories(label, f"{where}: seq_ann label {i}") if c not in cats
+                ]
+            if cats:
+                segments.append(BabelSegment(0.0, duration, tuple(cats)))
+        out.append(BabelSequence(str(sid), feat_p, duration, segments, str(path)))
+    return out
+
+
+def segment_frames(segment: BabelSegment, fps: float, num_frames: int) -> tuple[int, int]:
+    """``[start, stop)`` frame range of a segment: ``start_t·fps`` and ``end_t·fps`` rounded
+    half up, clipped to the sequence."""
+    start = max(0, min(num_frames, math.floor(segment.start_t * fps + 0.5)))
+    stop = max(start, min(num_frames, math.floor(segment.end_t * fps + 0.5)))
+    return start, stop
+
+
+def category_counts(sequences: list[BabelSequence]) -> Counter:
+    return Counter(c for s in sequences for seg in s.segments for c in set(seg.categories))
+
+
+def top_categories(sequences: list[BabelSequence], k: int = 120, exclude=()) -> tuple[str, ...]:
+    """The ``k`` categories with the most segments (ties by name), in that order."""
+    counts = category_counts(sequences)
+    ranked = sorted((c for c in counts if c not in set(exclude)), key=lambda c: (-counts[c], c))
+    return tuple(ranked[:k])
+
+
+def read_category_file(path: str | os.PathLike) -> tuple[str, ...]:
+    """Categories from a text file (one a line; blank lines and ``#`` comments ignored) or a
+    JSON list."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise BABELError(f"{path}: cannot read the category list ({exc})") from None
+    if path.suffix.lower() == ".json":
+        try:
+            cats = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise BABELError(f"{path}: not valid JSON ({exc})") from None
+        if not isinstance(cats, list) or not all(isinstance(c, str) for c in cats):
+            raise BABELError(f"{path}: expected a JSON list of category names")
+    else:
+        cats = [line.split("#", 1)[0].strip() for line in text.splitlines()]
+        cats = [c for c in cats if c]
+    if len(set(cats)) != len(cats):
+        raise BABELError(f"{path}: categories are listed more than once")
+    if not cats:
+        raise BABELError(f"{path}: no categories listed")
+    return tuple(cats)
+
+
+def resolve_feat_path(feat_p: str, amass_root: str | os.PathLike) -> Path:
+    """Find a BABEL ``feat_p`` under an AMASS root: the path itself, then with its leading
+    folders dropped one at a time (releases differ in how many dataset folders lead)."""
+    root = Path(amass_root)
+    parts = Path(feat_p.replace("\\", "/")).parts
+    for i in range(len(parts)):
+        candidate = root.joinpath(*parts[i:])
+        if candidate.is_file():
+            return candidate
+    raise AMASSError(f"{feat_p}: AMASS file not found under {root}")

@@ -1,0 +1,175 @@
+"""HumanAct12 and NTU-13 (the ACTOR / VIBE pickles) → SMPL 6D + translation clips.
+
+Layout read (``humanact12poses.pkl``; the NTU-13 VIBE pickle is read with the same layout)::
+
+    {"poses": [ (T_i, 72) axis-angle SMPL poses, ... ],
+     "joints3D": [ (T_i, 24, 3) joint positions, metres, ... ],
+     "y": [ label of each clip, ... ]}
+
+Pickles run code while they load. They are read only when the caller names the file and
+passes ``trust_pickle=True``, and even then through `RestrictedUnpickler`, which resolves
+no global except numpy's array / dtype / scalar reconstructors: lists, dicts, tuples,
+numbers and strings need none. Anything else (``os.system``, ``builtins.eval`` …) raises
+`PickleRefusedError` before it is called.
+
+Per clip: the translation is ``joints3D[:, 0]`` (the pelvis), the rotations are the poses;
+the up axis is detected once for the whole file from head − pelvis in ``joints3D`` (VIBE
+output is camera space, Y down) and the clip is rotated to Y up. The joint positions kept
+are ``joints3D`` (rotated), not forward kinematics of the rest skeleton.
+"""
+
+from __future__ import annotations
+
+import importlib
+import io
+import os
+import pickle
+from pathlib import Path
+
+import numpy as np
+
+from core.data.amass import detect_up_axis, load_rest_joints, smpl_features, up_axis_rotation
+from core.data.ntu import NTU_SUBSETS
+
+# Action2Motion / ACTOR's HumanAct12 coarse labels, index = label value (check against the
+# release's label list: see docs/datasets.md).
+HUMANACT12_CLASSES = (
+    "warm_up", "walk", "run", "jump", "drink", "lift_dumbbell", "sit", "eat",
+    "turn steering wheel", "phone", "boxing", "throw",
+)  # fmt: skip
+NTU13_CLASSES = NTU_SUBSETS["ntu13"].class_names
+LAYOUTS = {"humanact12": HUMANACT12_CLASSES, "ntu13": NTU13_CLASSES}
+
+
+class PickleRefusedError(ValueError):
+    """A pickle was not read: not trusted by the caller, or it asks for a forbidden global."""
+
+
+class ActionPickleError(ValueError):
+    """A trusted pickle does not follow the ``poses`` / ``joints3D`` / ``y`` layout."""
+
+
+_ALLOWED_GLOBALS = {
+    ("numpy._core.multiarray", "_reconstruct"),  # arrays, protocols 0-4
+    ("numpy._core.multiarray", "scalar"),  # numpy scalars
+    ("numpy._core.numeric", "_frombuffer"),  # arrays, protocol 5
+    ("numpy", "ndarray"),
+    ("numpy", "dtype"),
+    ("_codecs", "encode"),  # bytes in protocols 0-2: encode(text, "latin1")
+}
+# Pickles written by numpy 1.x name `numpy.core`; numpy 2 moved it to `numpy._core`.
+_MODULE_ALIASES = {
+    "numpy.core.multiarray": "numpy._core.multiarray",
+    "numpy.core.numeric": "numpy._core.numeric",
+}
+
+
+class RestrictedUnpickler(pickle.Unpickler):
+    """Resolves only numpy arrays, dtypes and scalars; every other global is refused."""
+
+    def find_class(self, module: str, name: str):
+        module = _MODULE_ALIASES.get(module, module)
+        if (module, name) in _ALLOWED_GLOBALS:
+            return getattr(importlib.import_module(module), name)
+        raise PickleRefusedError(
+            f"refused to load global {module}.{name}: only numpy arrays, dtypes, lists, dicts, "
+            "numbers and strings are allowed"
+        )
+
+    def persistent_load(self, pid):
+        raise PickleRefusedError("refused a persistent reference: not allowed in a data pickle")
+
+
+def restricted_loads(data: bytes, source: str = "<bytes>"):
+    try:
+        return RestrictedUnpickler(io.BytesIO(data), encoding="latin1").load()
+    except PickleRefusedError as exc:
+        raise PickleRefusedError(f"{source}: {exc}") from None
+    except Exception as exc:  # noqa: BLE001 - a damaged pickle raises almost anything
+        raise ActionPickleError(
+            f"{source}: not a readable pickle ({type(exc).__name__}: {exc})"
+        ) from None
+
+
+def read_action_pickle(path: str | os.PathLike, *, trust_pickle: bool = False) -> dict:
+    """Read a HumanAct12 / NTU-13 pickle (only with ``trust_pickle=True``)."""
+    path = Path(path)
+    if not trust_pickle:
+        raise PickleRefusedError(
+            f"{path}: this is a pickle, and loading a pickle can run code; read it only if you "
+            "trust where it comes from, by naming the file and passing trust_pickle=True "
+            "(--trust-pickle on the command line). It is then read with a restricted "
+            "unpickler that allows numpy arrays, lists, dicts, numbers and strings only."
+        )
+    if path.is_dir():
+        raise ActionPickleError(f"{path}: is a folder; name the .pkl file itself")
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise ActionPickleError(f"{path}: file not found") from None
+    except OSError as exc:
+        raise ActionPickleError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    obj = restricted_loads(data, str(path))
+    if not isinstance(obj, dict):
+        raise ActionPickleError(f"{path}: expected a dict with 'poses', 'joints3D' and 'y', "
+                                f"found {type(obj).__name__}")  # fmt: skip
+    missing = [k for k in ("poses", "joints3D", "y") if k not in obj]
+    if missing:
+        raise ActionPickleError(f"{path}: missing key(s) {', '.join(missing)}; expected "
+                                "'poses', 'joints3D' and 'y'")  # fmt: skip
+    n = len(obj["poses"])
+    if len(obj["joints3D"]) != n or len(obj["y"]) != n:
+        raise ActionPickleError(f"{path}: 'poses', 'joints3D' and 'y' have {n}, "
+                                f"{len(obj['joints3D'])} and {len(obj['y'])} entries")  # fmt: skip
+    return obj
+
+
+def class_index(label, layout: str, source: str, i: int) -> int:
+    """A clip's class index: ``y`` as an index, or (NTU-13) an NTU action ID."""
+    classes = LAYOUTS[layout]
+    try:
+        value = int(np.asarray(label).reshape(()))
+    except (TypeError, ValueError):
+        raise ActionPickleError(f"{source}: clip {i}: label {label!r} is not an integer") from None
+    if 0 <= value < len(classes):
+        return value
+    if layout == "ntu13":
+        index = NTU_SUBSETS["ntu13"].label_of(value)
+        if index is not None:
+            return index
+    raise ActionPickleError(f"{source}: clip {i}: label {value} is outside 0..{len(classes) - 1}")
+
+
+def action_pickle_clips(
+    data: dict,
+    layout: str = "humanact12",
+    rest_joints: np.ndarray | None = None,
+    up_axis: str = "auto",
+    source: str = "<pickle>",
+):
+    """Yield ``(index, rep (T, 25, 6), joints (T, 24, 3), origin (3,), class index)``."""
+    if layout not in LAYOUTS:
+        raise ValueError(f"layout must be one of {', '.join(LAYOUTS)}, got {layout!r}")
+    rest = load_rest_joints() if rest_joints is None else rest_joints
+    joints_all = []
+    for i, (poses, joints) in enumerate(zip(data["poses"], data["joints3D"], strict=True)):
+        try:
+            poses = np.asarray(poses, dtype=np.float64)
+            joints = np.asarray(joints, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ActionPickleError(f"{source}: clip {i}: poses / joints3D are not numeric "
+                                    f"arrays ({exc})") from None  # fmt: skip
+        t = poses.shape[0] if poses.ndim == 2 else -1
+        if poses.ndim != 2 or poses.shape[1] != 72 or joints.shape != (t, 24, 3) or t == 0:
+            raise ActionPickleError(f"{source}: clip {i}: poses {poses.shape} and joints3D "
+                                    f"{joints.shape}, expected (T, 72) and (T, 24, 3), T ≥ 1")  # fmt: skip
+        if not (np.isfinite(poses).all() and np.isfinite(joints).all()):
+            raise ActionPickleError(f"{source}: clip {i}: non-finite values")
+        joints_all.append(joints)
+    if up_axis == "auto":
+        up_axis = detect_up_axis(np.concatenate([j[:, 15] - j[:, 0] for j in joints_all]))
+    c = up_axis_rotation(up_axis)
+    for i, (poses, joints) in enumerate(zip(data["poses"], joints_all, strict=True)):
+        label = class_index(data["y"][i], layout, source, i)
+        rep, _, origin = smpl_features(np.asarray(poses, np.float64), joints[:, 0], rest, c)
+        yield i, rep, (joints @ c.T).astype(np.float32), origin, label

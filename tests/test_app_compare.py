@@ -1,0 +1,244 @@
+"""The Compare tab: a real data set clip next to a generated one, model A next to model B, one
+clock for both sides (advanced by hand), linked cameras, and its video export."""
+
+from __future__ import annotations
+
+import shutil
+
+import imageio_ffmpeg
+import numpy as np
+import pytest
+import shiboken6
+import torch
+from PIL import Image
+from PySide6.QtCore import QCoreApplication, QEvent
+from PySide6.QtWidgets import QApplication
+
+from app.main_window import MainWindow
+from app.models import default_source, load_model
+from app.panels.compare import CompareMode, ComparePanel, real_clip
+from app.settings import LabSettings
+from app.state import AppState
+from app.video_export import VideoExportDialog, VideoRequest, VideoSource, with_suffix
+from core.sampling import DEFAULT_MODELS
+from viewers.side_by_side import centred
+from viewers.video import VideoSettings
+
+pytestmark = pytest.mark.gui
+
+PERSONS = 2
+ACTION = "hug"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_torch_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def sampler():
+    if PERSONS not in DEFAULT_MODELS or not DEFAULT_MODELS[PERSONS].exists():
+        pytest.skip("no default model for two persons")
+    return load_model(default_source(PERSONS))
+
+
+@pytest.fixture
+def main_state(sampler) -> AppState:
+    state = AppState()
+    state.set_model(sampler, default_source(PERSONS))
+    state.set_action(ACTION)
+    return state
+
+
+@pytest.fixture(autouse=True)
+def nothing_outlives_the_test(qapp):
+    yield
+    QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
+    left = [w for w in QApplication.topLevelWidgets() if isinstance(w, MainWindow | ComparePanel)]
+    assert not left, f"{len(left)} widget(s) leaked"
+
+
+@pytest.fixture
+def panel(qtbot, main_state, tmp_path):
+    errors: list[tuple[str, str]] = []
+    widget = ComparePanel(
+        main_state,
+        LabSettings(),
+        lambda title, text: errors.append((title, text)),
+        manual_clock=True,
+    )
+    widget.errors = errors
+    widget.resize(900, 500)
+    widget.show()
+    qtbot.waitExposed(widget)
+    yield widget
+    widget.close_view()
+    plotter = widget.view.plotter
+    widget.close()
+    widget.deleteLater()
+    QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
+    assert not shiboken6.isValid(widget)
+    assert plotter._closed  # the VTK render window went with it
+
+
+def shown(panel: ComparePanel, side: int) -> np.ndarray:
+    """Joint points on screen on one side, ``(P, J, 3)``."""
+    scene = panel.view.scene.scenes[side]
+    return np.stack([np.asarray(p.joints.points) for p in scene.persons])
+
+
+def test_real_next_to_generated_on_one_clock(panel, sampler) -> None:
+    assert panel.action == ACTION and panel.mode == CompareMode.REAL
+    panel.clip_spin.setValue(5)
+    panel.seed_spin.setValue(3)
+    assert panel.refresh() and panel.errors == []
+    real, generated = panel.state.clip.samples
+    expected_real = centred(real_clip(ACTION, PERSONS, 5))
+    np.testing.assert_allclose(real.joints, expected_real.joints, atol=1e-6)
+    np.testing.assert_allclose(
+        generated.joints, centred(sampler.sample(ACTION, 3)).joints, atol=1e-5
+    )
+    titles = panel.view.scene.titles
+    assert titles[0] == "real · clip 5" and "seed 3" in titles[1]
+    assert panel.view.scene.linked
+
+    # One clock: both sides move together, the shorter one holds its last pose.
+    state, clock = panel.state, panel.clock
+    fps = state.fps
+    lengths = [real.num_frames, generated.num_frames]
+    assert state.num_frames == max(lengths)
+    state.set_playing(True)
+    for frames in (4, 17, min(lengths) + 3):
+        clock.advance(1000 * (frames - state.frame) / fps)
+        assert state.frame == frames
+        for side, motion in enumerate((real, generated)):
+            at = min(frames, motion.num_frames - 1)
+            assert panel.view.scene.scenes[side].frame == at
+            np.testing.assert_array_equal(shown(panel, side), motion.joints[:, at])
+    assert panel.playback_bar.frame_label.text().strip() == f"{state.frame + 1}/{max(lengths)}"
+
+    panel.clip_spin.setValue(6)
+    panel.flush()
+    assert not np.allclose(panel.state.clip.samples[0].joints[:, 0], real.joints[:, 0])
+    np.testing.assert_array_equal(panel.state.clip.samples[1].joints, generated.joints)
+
+
+def test_model_a_against_model_b(panel, tmp_path) -> None:
+    copy = tmp_path / "copy.safetensors"
+    shutil.copy(DEFAULT_MODELS[PERSONS], copy)
+    shutil.copy(DEFAULT_MODELS[PERSONS].with_suffix(".json"), copy.with_suffix(".json"))
+    panel.ask_model_path = lambda: str(copy)
+    panel.set_mode(CompareMode.MODELS)
+    box = panel.model_b_box
+    box.setCurrentIndex(box.findData("__open__"))
+    box.activated.emit(box.currentIndex())
+    assert panel.sources["b"] == str(copy)
+    panel.seed_spin.setValue(11)
+    assert panel.refresh() and panel.errors == []
+    left, right = panel.state.clip.samples
+    np.testing.assert_array_equal(left.joints, right.joints)  # same weights, action and seed
+    assert panel.view.scene.titles[1].startswith("B · copy.safetensors · seed 11")
+
+    if 1 in DEFAULT_MODELS and DEFAULT_MODELS[1].exists():  # B lacks the action: reported
+        assert panel.set_model("b", default_source(1))
+        assert not panel.refresh()
+        assert panel.errors and "unknown action" in panel.errors[-1][1]
+        np.testing.assert_array_equal(panel.state.clip.samples[1].joints, right.joints)
+
+
+def test_window_exports_the_comparison(qtbot, main_state, tmp_path) -> None:
+    requests = [VideoRequest(VideoSettings(160, 96), "gif"), VideoRequest(VideoSettings(160, 96))]
+    paths = iter([str(tmp_path / "pair"), str(tmp_path / "cancelled.mp4")])
+    errors = []
+    window = MainWindow(
+        main_state,
+        settings=LabSettings(),
+        ask_export_path=lambda fmt, suggested: next(paths),
+        ask_video_options=lambda source, last: requests.pop(0),
+        report_error=lambda title, text: errors.append((title, text)),
+        threaded=False,
+        manual_clock=True,
+    )
+    window.resize(900, 600)
+    window.show()
+    qtbot.waitExposed(window)
+    assert window.compare_panel is None  # built on first use only
+    window.compare_action.trigger()
+    panel = window.compare_panel
+    assert window.comparing and panel is not None and panel.state.clip is not None
+    total = panel.state.num_frames
+
+    written = window.export_video()
+    assert written == tmp_path / "pair.gif" and errors == []
+    with Image.open(written) as gif:
+        assert gif.size == (160, 96) and gif.n_frames == total
+
+    def cancel_at_three(done: int, _total: int) -> None:
+        if done == 3:
+            window.video_export.cancel()
+
+    window.video_frame_hook = cancel_at_three
+    assert window.export_video() is None
+    assert not (tmp_path / "cancelled.mp4").exists() and errors == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pair.gif"]
+
+    window.tabs.setCurrentIndex(0)  # back on the lab's view: its clip is exported
+    assert window.video_source().motions == (window.state.clip.motion,)
+    window.close()
+    window.deleteLater()
+    QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
+    assert not shiboken6.isValid(window)
+
+
+def test_video_options_dialog(qtbot, walking) -> None:
+    source = VideoSource((walking,), None, None, "side", 25.0, "walk")
+    dialog = VideoExportDialog(source)
+    qtbot.addWidget(dialog)
+    request = dialog.request()
+    assert request == VideoRequest(VideoSettings(640, 480, 25.0, "side", True), "mp4")
+    assert not dialog.width_spin.isEnabled()
+    dialog.size_box.setCurrentIndex(dialog.size_box.findData("1280x720"))
+    assert dialog.request().settings.size == (1280, 720)
+    dialog.size_box.setCurrentIndex(dialog.size_box.findData("custom"))
+    assert dialog.width_spin.isEnabled()
+    dialog.width_spin.setValue(300)
+    dialog.format_box.setCurrentIndex(dialog.format_box.findData("gif"))
+    dialog.camera_box.setCurrentText("top")
+    request = dialog.request()
+    assert request.settings.size == (300, 720) and request.format == "gif"
+    assert request.settings.camera == "top"
+    again = VideoExportDialog(source, request)  # opens on the last choices
+    qtbot.addWidget(again)
+    assert again.size_box.currentData() == "custom" and again.width_spin.value() == 300
+    assert again.format_box.currentData() == "gif"
+
+
+def test_suffixes() -> None:
+    assert with_suffix("a/clip", "mp4").name == "clip.mp4"
+    assert with_suffix("a/clip.gif", "mp4").name == "clip.mp4"
+    assert with_suffix("a/my.take", "gif").name == "my.take.gif"
+
+
+def test_decoded_mp4_of_the_lab_view(qtbot, main_state, tmp_path) -> None:
+    window = MainWindow(
+        main_state,
+        settings=LabSettings(),
+        ask_export_path=lambda fmt, suggested: str(tmp_path / "lab.mp4"),
+        ask_video_options=lambda source, last: VideoRequest(VideoSettings(128, 96, fps=15)),
+        report_error=lambda title, text: pytest.fail(f"{title}: {text}"),
+        threaded=False,
+        manual_clock=True,
+    )
+    window.show()
+    qtbot.waitExposed(window)
+    window.export_video_action.trigger()
+    reader = imageio_ffmpeg.read_frames(str(tmp_path / "lab.mp4"))
+    meta = next(reader)
+    assert meta["size"] == (128, 96) and meta["fps"] == pytest.approx(15.0)
+    assert sum(1 for _ in reader) == window.state.num_frames
+    window.close()
+    window.deleteLater()
+    QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)

@@ -1,0 +1,202 @@
+"""The training panel: start, pause, continue, stop (with a checkpoint), resume a run folder,
+live plots, preview, and closing the window while training.
+
+A factory injects a tiny generator and discriminator on a toy data set, so an iteration takes
+milliseconds; the training really runs on the controller's worker thread.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import shiboken6
+import torch
+from PySide6.QtCore import QCoreApplication, QEvent
+from PySide6.QtWidgets import QApplication
+from toy_data import SMALL_D_WIDTHS, small_generator_config, toy_dataset
+
+from app.main_window import MainWindow
+from app.panels.training import TrainingPanel, format_duration
+from app.settings import LabSettings
+from app.training import TrainingController, TrainingRequest, TrainingStatus, rate_and_eta
+from core.sampling import MotionSampler
+from core.training import Trainer
+
+pytestmark = pytest.mark.gui
+
+WAIT_MS = 20000
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_torch_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def dataset():
+    return toy_dataset(persons=2)
+
+
+@pytest.fixture
+def factory(dataset):
+    built: list[TrainingRequest] = []
+
+    def make(request: TrainingRequest) -> Trainer:
+        built.append(request)
+        return Trainer(dataset, request.out_dir, request.training_config(),
+                       generator_config=small_generator_config(dataset),
+                       discriminator_widths=SMALL_D_WIDTHS)  # fmt: skip
+
+    make.built = built
+    return make
+
+
+@pytest.fixture(autouse=True)
+def nothing_outlives_the_test(qapp):
+    yield
+    QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
+    left = [w for w in QApplication.topLevelWidgets() if isinstance(w, MainWindow | TrainingPanel)]
+    assert not left, f"{len(left)} window(s) leaked"
+
+
+@pytest.fixture
+def panel(qtbot, tmp_path, factory):
+    errors: list[tuple[str, str]] = []
+    controller = TrainingController(factory)
+    widget = TrainingPanel(controller, LabSettings(), lambda t, m: errors.append((t, m)))
+    widget.errors = errors
+    widget.folder_edit.setText(str(tmp_path / "run"))
+    widget.iterations_spin.setValue(100_000)  # never ends on its own
+    widget.batch_spin.setValue(4)
+    widget.checkpoint_spin.setValue(100_000)
+    widget.persons_box.setCurrentIndex(widget.persons_box.findData(2))
+    widget.show()
+    yield widget
+    controller.stop_and_wait(WAIT_MS)
+    assert not controller.active
+    widget.close()
+    widget.deleteLater()
+    controller.deleteLater()
+    QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
+    assert not shiboken6.isValid(widget) and not shiboken6.isValid(controller)
+
+
+def test_start_pause_continue_stop_then_resume(qtbot, panel, tmp_path) -> None:
+    controller, run = panel.controller, tmp_path / "run"
+    panel.start_button.click()
+    assert controller.active and not panel.start_button.isEnabled()
+    qtbot.waitUntil(lambda: controller.last_iteration >= 5, timeout=WAIT_MS)
+    assert controller.status == TrainingStatus.RUNNING
+    assert "it/s" in panel.status_label.text() and "ETA" in panel.status_label.text()
+
+    panel.pause_button.click()
+    assert controller.status == TrainingStatus.PAUSED and panel.pause_button.text() == "Continue"
+    qtbot.wait(100)  # the iteration in progress may still arrive
+    paused_at = controller.last_iteration
+    qtbot.wait(300)
+    assert controller.last_iteration == paused_at  # the worker stopped pulling
+    panel.pause_button.click()
+    assert controller.status == TrainingStatus.RUNNING
+    qtbot.waitUntil(lambda: controller.last_iteration > paused_at + 2, timeout=WAIT_MS)
+
+    panel.refresh_plots()
+    for key in ("d_loss", "g_loss", "d_real", "d_fake", "rate"):
+        assert panel.point_count(key) >= 3, key
+    panel.stop_button.click()
+    assert controller.status == TrainingStatus.STOPPING
+    qtbot.waitUntil(lambda: not controller.active, timeout=WAIT_MS)
+    stopped_at = controller.last_iteration
+    assert (run / "model.safetensors").is_file() and (run / "training_state.safetensors").is_file()
+    logged = [json.loads(line)["iteration"] for line in (run / "metrics.jsonl").open()]
+    assert logged == list(range(1, stopped_at + 1))  # log_every = 1
+    assert MotionSampler.load(run / "model.safetensors").info["iteration"] == stopped_at
+    assert panel.resume_button.isEnabled() and panel.start_button.isEnabled()
+
+    panel.start_button.click()  # the folder already holds a run
+    assert panel.errors and "already holds a run" in panel.errors[-1][1]
+    assert not controller.active
+
+    panel.resume_button.click()
+    assert controller.active
+    qtbot.waitUntil(lambda: controller.last_iteration >= stopped_at + 3, timeout=WAIT_MS)
+    panel.refresh_plots()
+    assert panel.point_count("d_loss") >= stopped_at + 3  # the history came back
+    assert controller.stop_and_wait(WAIT_MS)
+    assert controller.last_iteration > stopped_at
+    assert panel.errors[1:] == []
+
+
+def test_preview_asks_for_a_fresh_checkpoint(qtbot, panel, tmp_path) -> None:
+    panel.preview_button.click()  # nothing trained yet
+    assert panel.errors and panel.errors[0][0] == "Nothing to preview"
+    panel.start_button.click()
+    qtbot.waitUntil(lambda: panel.controller.last_iteration >= 2, timeout=WAIT_MS)
+    with qtbot.waitSignal(panel.preview_requested, timeout=WAIT_MS) as signal:
+        panel.preview_button.click()
+    path = signal.args[0]
+    assert path == str(tmp_path / "run" / "model.safetensors")
+    assert MotionSampler.load(path).info["iteration"] >= 2
+    panel.pause_button.click()  # while paused, the checkpoint is written at once
+    with qtbot.waitSignal(panel.preview_requested, timeout=WAIT_MS):
+        panel.preview_button.click()
+
+
+def test_a_bad_run_folder_is_reported(panel, tmp_path) -> None:
+    (tmp_path / "file").write_text("x")
+    panel.folder_edit.setText(str(tmp_path / "file"))
+    assert not panel.start()
+    assert "is a file" in panel.errors[-1][1]
+    panel.folder_edit.setText(str(tmp_path / "empty"))
+    assert not panel.start(resume=True)
+    assert "no training state" in panel.errors[-1][1]
+    assert not panel.controller.active
+
+
+def test_rate_eta_and_durations() -> None:
+    assert rate_and_eta([(0.0, 0)], 100) == (None, None)
+    rate, eta = rate_and_eta([(0.0, 10), (2.0, 30)], 130)
+    assert rate == pytest.approx(10.0) and eta == pytest.approx(10.0)
+    assert format_duration(None) == "–" and format_duration(75) == "1 min 15 s"
+    assert format_duration(3 * 3600 + 60) == "3 h 01 min"
+
+
+def test_closing_the_window_during_training(qtbot, tmp_path, factory) -> None:
+    answers = [False, True]
+    window = MainWindow(
+        settings=LabSettings(),
+        trainer_factory=factory,
+        confirm_close_training=lambda: answers.pop(0),
+        threaded=False,
+        manual_clock=True,
+        report_error=lambda title, text: pytest.fail(f"{title}: {text}"),
+    )
+    window.show()
+    qtbot.waitExposed(window)
+    panel = window.training_panel
+    panel.folder_edit.setText(str(tmp_path / "run"))
+    panel.persons_box.setCurrentIndex(panel.persons_box.findData(2))
+    panel.batch_spin.setValue(4)
+    panel.iterations_spin.setValue(100_000)
+    panel.start_button.click()
+    qtbot.waitUntil(lambda: window.training_controller.last_iteration >= 2, timeout=WAIT_MS)
+
+    with qtbot.waitSignal(panel.preview_requested, timeout=WAIT_MS):
+        panel.preview_button.click()
+    assert window.generator.flush()
+    assert window.state.model_source == str(tmp_path / "run" / "model.safetensors")
+    assert window.viewport.scene is not None and len(window.viewport.scene.persons) == 2
+
+    window.close()  # declined: the window stays and training goes on
+    assert window.isVisible() and window.training_controller.active
+    window.close()  # accepted: stop with a checkpoint, then close
+    assert not window.isVisible() and not window.training_controller.active
+    saved = MotionSampler.load(tmp_path / "run" / "model.safetensors").info["iteration"]
+    assert saved == window.training_controller.last_iteration
+    assert answers == []
+    window.deleteLater()
+    QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
+    assert not shiboken6.isValid(window)
