@@ -108,8 +108,14 @@ class SelfAttention(nn.Module):
         q, k, v = (split(t) for t in F.linear(x, weight, bias).split(w, dim=-1))
         # Over a handful of persons (the I-Former) the plain "math" kernel beats the fused one.
         backend = SDPBackend.MATH if s <= SHORT_SEQUENCE else SDPBackend.FLASH_ATTENTION
+        # The CPU kernel's bfloat16 backward is several times slower than its float32 one:
+        # when gradients are needed, the attention core runs in float32.
+        upcast = torch.is_grad_enabled() and q.device.type == "cpu" and q.dtype != torch.float32
         with sdpa_kernel([backend, SDPBackend.MATH]):
-            y = F.scaled_dot_product_attention(q, k, v)
+            if upcast:
+                y = F.scaled_dot_product_attention(q.float(), k.float(), v.float()).to(q.dtype)
+            else:
+                y = F.scaled_dot_product_attention(q, k, v)
         return self.proj(y.transpose(1, 2).reshape(b, s, w))
 
 
