@@ -1,9 +1,11 @@
-"""The lab window: viewport and playback bar, generation panel in a dock, menus, status bar.
+"""The lab window: viewport and playback bar, generation and training docks, menus, status bar.
 
 `MainWindow` only wires parts that each own one job: `AppState` (the evented model),
 `ClipGenerator` (live resampling off the GUI thread), `PlaybackClock` (wall-time playback),
-`Viewport` (the VTK view), `GenerationPanel` and `PlaybackBar` (the controls). Further
-docks (training, comparison) and export formats plug in the same way.
+`Viewport` (the VTK view), `GenerationPanel` and `PlaybackBar` (the controls),
+`TrainingPanel` over a `TrainingController` (training on a worker thread), and the Compare
+tab (`ComparePanel`: real vs generated, model A vs model B), built the first time it is
+shown. File → Export video… writes the tab on screen (`app.video_export`).
 """
 
 from __future__ import annotations
@@ -20,7 +22,9 @@ from PySide6.QtWidgets import (
     QFileDialog,
     QLabel,
     QMainWindow,
+    QMessageBox,
     QScrollArea,
+    QTabWidget,
     QVBoxLayout,
     QWidget,
 )
@@ -30,18 +34,33 @@ from app.errors import ErrorReporter, message_box_reporter
 from app.export import MotionWriter, bvh_writer, export_motions
 from app.generation import ClipGenerator
 from app.models import display_name
+from app.panels.compare import ComparePanel
 from app.panels.generation import GenerationPanel, PathChooser
 from app.panels.playback import PlaybackBar
+from app.panels.training import FolderChooser, TrainingPanel
 from app.playback import PlaybackClock
 from app.settings import APPLICATION, ORGANISATION, LabSettings, user_settings
 from app.state import AppState, Clip
+from app.training import TrainerFactory, TrainingController
+from app.video_export import (
+    VideoExport,
+    VideoOptionsChooser,
+    VideoRequest,
+    VideoSource,
+    check_request,
+    video_options_dialog,
+    with_suffix,
+)
 from app.viewport import Viewport
 from core.motion import Motion
+from viewers.skeleton_scene import PERSON_COLOURS
 
 # How long to wait for the viewport's first frame before taking a screenshot anyway.
 _SCREENSHOT_FALLBACK_MS = 5000
 
 ExportPathChooser = Callable[[str, str], str | None]  # (format, suggested path) -> path
+Confirm = Callable[[], bool]
+GENERATE_TAB, COMPARE_TAB = 0, 1
 
 # (key, what it does, AppState method name): the Playback menu and the Help dialog.
 SHORTCUTS: tuple[tuple[str, str, str], ...] = (
@@ -61,7 +80,13 @@ class MainWindow(QMainWindow):
             first clip is sampled before the window opens.
         settings: what is remembered between sessions (in memory if None).
         report_error: shows failures (default: a `QMessageBox`); tests record them.
-        ask_model_path / ask_export_path: file choosers (default: `QFileDialog`).
+        ask_model_path / ask_export_path: file choosers (default: `QFileDialog`); the export
+            chooser also picks video paths (format ``"mp4"`` or ``"gif"``).
+        ask_video_options: the Export video dialog (returns a `VideoRequest` or None).
+        ask_training_folder: picks a run folder for the training panel.
+        trainer_factory: builds the `Trainer` of a training request (tests: a tiny model).
+        confirm_close_training: asked when the window closes during training; True stops
+            the run (with a checkpoint) and closes, False keeps the window open.
         threaded: resample on a worker thread (False: on the GUI thread, for tests).
         manual_clock: playback advances only through ``clock.advance(ms)`` (tests).
     """
@@ -74,6 +99,10 @@ class MainWindow(QMainWindow):
         report_error: ErrorReporter | None = None,
         ask_model_path: PathChooser | None = None,
         ask_export_path: ExportPathChooser | None = None,
+        ask_video_options: VideoOptionsChooser | None = None,
+        ask_training_folder: FolderChooser | None = None,
+        trainer_factory: TrainerFactory | None = None,
+        confirm_close_training: Confirm | None = None,
         threaded: bool = True,
         manual_clock: bool = False,
         parent: QWidget | None = None,
@@ -85,11 +114,21 @@ class MainWindow(QMainWindow):
         self.settings = settings if settings is not None else LabSettings()
         self.report_error = report_error or message_box_reporter(self)
         self.ask_export_path = ask_export_path or self._ask_export_path
+        self.ask_video_options = ask_video_options or video_options_dialog(self)
+        self.confirm_close_training = confirm_close_training or self._confirm_close_training
+        self._ask_model_path = ask_model_path
+        self._manual_clock = manual_clock
+        self.last_video_request: VideoRequest | None = None
+        self.video_export: VideoExport | None = None  # the export in progress
+        self.video_frame_hook: Callable[[int, int], None] | None = None  # per frame (tests)
+        self.compare_panel: ComparePanel | None = None
 
         self.generator = ClipGenerator(self.state, threaded=threaded, parent=self)
         self.clock = PlaybackClock(self.state, self, manual=manual_clock)
 
-        central = QWidget(self)
+        self.tabs = QTabWidget(self)
+        self.tabs.setDocumentMode(True)
+        central = QWidget(self.tabs)
         layout = QVBoxLayout(central)
         layout.setContentsMargins(0, 0, 0, 0)
         self.viewport = Viewport(self.state, central)
@@ -97,12 +136,25 @@ class MainWindow(QMainWindow):
         self.playback_bar.camera_chosen.connect(self.viewport.set_camera)
         layout.addWidget(self.viewport, stretch=1)
         layout.addWidget(self.playback_bar)
-        self.setCentralWidget(central)
+        self.tabs.addTab(central, "Generate")
+        self._compare_page = QWidget(self.tabs)  # the ComparePanel goes in when first shown
+        QVBoxLayout(self._compare_page).setContentsMargins(0, 0, 0, 0)
+        self.tabs.addTab(self._compare_page, "Compare")
+        self.tabs.currentChanged.connect(self._on_tab)
+        self.setCentralWidget(self.tabs)
 
         self.generation_panel = GenerationPanel(
             self.state, self.settings, self.report_error, ask_model_path, self
         )
         self.generation_dock = self._add_dock("Generation", self.generation_panel)
+        self.training_controller = TrainingController(trainer_factory, self)
+        self.training_panel = TrainingPanel(
+            self.training_controller, self.settings, self.report_error, ask_training_folder, self
+        )
+        self.training_panel.preview_requested.connect(self.preview_model)
+        self.training_dock = self._add_dock("Training", self.training_panel)
+        self.tabifyDockWidget(self.generation_dock, self.training_dock)
+        self.generation_dock.raise_()
 
         self._build_menus()
         self._build_status_bar()
@@ -146,6 +198,10 @@ class MainWindow(QMainWindow):
         self._bvh_writer, reason = bvh_writer()
         self.export_bvh_action.setToolTip(reason or "Write the current sample(s) as BVH")
         self.export_bvh_action.triggered.connect(lambda: self.export_current("bvh"))
+        self.export_video_action = file_menu.addAction("Export &video…")
+        self.export_video_action.setShortcut(QKeySequence("Ctrl+Shift+E"))
+        self.export_video_action.setToolTip("Render the view on screen to MP4 or GIF")
+        self.export_video_action.triggered.connect(self.export_video)
         file_menu.addSeparator()
         quit_action = file_menu.addAction("&Quit")
         quit_action.setShortcut(QKeySequence.StandardKey.Quit)
@@ -153,15 +209,19 @@ class MainWindow(QMainWindow):
 
         view_menu = menus.addMenu("&View")
         view_menu.addAction(self.generation_dock.toggleViewAction())
+        view_menu.addAction(self.training_dock.toggleViewAction())
+        view_menu.addSeparator()
+        self.compare_action = view_menu.addAction("&Compare real vs generated")
+        self.compare_action.triggered.connect(lambda: self.tabs.setCurrentIndex(COMPARE_TAB))
 
         playback_menu = menus.addMenu("&Playback")
         self.shortcut_actions: dict[str, QAction] = {}
-        handlers = {
-            "toggle_playing": self.state.toggle_playing,
-            "step_back": lambda: self.state.step(-1),
-            "step_forward": lambda: self.state.step(1),
-            "first_frame": self.state.first_frame,
-            "last_frame": self.state.last_frame,
+        handlers = {  # they act on the tab on screen
+            "toggle_playing": lambda: self.shown_state.toggle_playing(),
+            "step_back": lambda: self.shown_state.step(-1),
+            "step_forward": lambda: self.shown_state.step(1),
+            "first_frame": lambda: self.shown_state.first_frame(),
+            "last_frame": lambda: self.shown_state.last_frame(),
         }
         for key, text, name in SHORTCUTS:
             action = QAction(text, self)
@@ -211,12 +271,59 @@ class MainWindow(QMainWindow):
         has_clip = self.state.clip is not None
         self.export_npz_action.setEnabled(has_clip)
         self.export_bvh_action.setEnabled(has_clip and self._bvh_writer is not None)
+        self.export_video_action.setEnabled(self.shown_state.clip is not None)
+
+    # --- tabs ---------------------------------------------------------------------------
+
+    @property
+    def comparing(self) -> bool:
+        """The Compare tab is on screen."""
+        return self.tabs.currentIndex() == COMPARE_TAB
+
+    @property
+    def shown_state(self) -> AppState:
+        """The state of the tab on screen (the lab's, or the comparison's)."""
+        if self.comparing and self.compare_panel is not None:
+            return self.compare_panel.state
+        return self.state
+
+    def _on_tab(self, index: int) -> None:
+        if index == COMPARE_TAB:
+            self.show_compare()
+        self._update_export_actions()
+
+    def show_compare(self) -> ComparePanel:
+        """Switch to the Compare tab, building it (and its render window) the first time."""
+        if self.compare_panel is None:
+            panel = ComparePanel(
+                self.state,
+                self.settings,
+                self.report_error,
+                self._ask_model_path,
+                manual_clock=self._manual_clock,
+                parent=self._compare_page,
+            )
+            self._compare_page.layout().addWidget(panel)
+            panel.state.clip_changed.connect(lambda _clip: self._update_export_actions())
+            self.compare_panel = panel
+            panel.refresh()
+        if self.tabs.currentIndex() != COMPARE_TAB:
+            self.tabs.setCurrentIndex(COMPARE_TAB)
+        return self.compare_panel
 
     # --- commands -----------------------------------------------------------------------
 
     def show_motion(self, motion: Motion) -> None:
         """Show a fixed clip (not sampled): playback works, the generation panel idles."""
         self.state.set_clip(Clip.from_motion(motion))
+
+    def preview_model(self, path: str) -> bool:
+        """Show a sample of the model file ``path`` (the training panel's Preview)."""
+        self.tabs.setCurrentIndex(GENERATE_TAB)
+        loaded = self.generation_panel.open_model(path)
+        if loaded:
+            self.statusBar().showMessage(f"preview of {path}", 5000)
+        return loaded
 
     def open_model_dialog(self) -> None:
         path = self.generation_panel.ask_model_path()
@@ -269,6 +376,78 @@ class MainWindow(QMainWindow):
         )
         return written
 
+    def video_source(self) -> VideoSource | None:
+        """What Export video writes: the Compare tab's pair when it is on screen, else the
+        lab's clip (all grid samples in one view, coloured as on screen)."""
+        if self.comparing and self.compare_panel is not None:
+            clip = self.compare_panel.state.clip
+            if clip is None:
+                return None
+            titles = tuple(clip.metadata.get("titles", ("", "")))
+            name = f"compare-{clip.metadata.get('mode', 'real')}-{clip.samples[0].action}"
+            return VideoSource(
+                motions=tuple(clip.samples),
+                titles=titles,
+                person_colours=None,
+                camera=self.compare_panel.view.camera_preset,
+                fps=clip.motion.fps,
+                name=name.replace(" ", "_"),
+            )
+        clip = self.state.clip
+        if clip is None:
+            return None
+        k = clip.motion.num_persons // max(clip.persons_per_sample, 1)
+        colours = tuple(PERSON_COLOURS[: clip.persons_per_sample]) if k > 1 else None
+        return VideoSource(
+            motions=(clip.motion,),
+            titles=None,
+            person_colours=(colours,),
+            camera=self.viewport.camera_preset,
+            fps=clip.motion.fps,
+            name=Path(self.suggested_export_path("mp4")).stem,
+        )
+
+    def export_video(self) -> Path | None:
+        """Ask for options and a path, render the view on screen with a progress dialog.
+        Returns the file written, or None (nothing to export, cancelled, or failed: failures
+        are reported)."""
+        source = self.video_source()
+        if source is None:
+            return None
+        request = self.ask_video_options(source, self.last_video_request)
+        if request is None:
+            return None
+        try:
+            check_request(request)
+        except ValueError as exc:
+            self.report_error("Video export failed", str(exc))
+            return None
+        self.last_video_request = request
+        folder = self.settings.export_folder or str(Path.home())
+        suggested = str(Path(folder) / f"{source.name}.{request.format}")
+        chosen = self.ask_export_path(request.format, suggested)
+        if not chosen:
+            return None
+        path = with_suffix(chosen, request.format)
+        was_playing = self.shown_state.playing
+        self.shown_state.set_playing(False)
+        self.video_export = VideoExport(self, source.num_frames, path)
+        self.video_export.frame_written = self.video_frame_hook
+        try:
+            written = self.video_export.run(source, path, request)
+        except Exception as exc:  # noqa: BLE001 - any failure is reported; the app goes on
+            self.report_error("Video export failed", f"{path}: {exc}")
+            return None
+        finally:
+            self.video_export = None
+            self.shown_state.set_playing(was_playing)
+        if not written:
+            self.statusBar().showMessage("video export cancelled", 5000)
+            return None
+        self.settings.export_folder = str(path.parent)
+        self.statusBar().showMessage(f"wrote {path}", 5000)
+        return path
+
     # --- settings -----------------------------------------------------------------------
 
     def _restore_window(self) -> None:
@@ -288,11 +467,30 @@ class MainWindow(QMainWindow):
         self.settings.save_window(self.saveGeometry(), self.saveState())
         self.settings.sync()
 
+    def _confirm_close_training(self) -> bool:
+        answer = QMessageBox.question(
+            self,
+            "Training in progress",
+            "A model is being trained. Stop the training (a checkpoint is saved) and quit?",
+            QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
+            QMessageBox.StandardButton.No,
+        )
+        return answer == QMessageBox.StandardButton.Yes
+
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt override
+        if self.training_controller.active:
+            if not self.confirm_close_training():
+                event.ignore()
+                return
+            self.statusBar().showMessage("stopping the training and saving a checkpoint…")
+            QApplication.processEvents()
+            self.training_controller.stop_and_wait()
         self.save_settings()
         self.clock.stop()
         self.generator.close()
         self.viewport.close_plotter()  # frees the VTK render window while its GL context exists
+        if self.compare_panel is not None:
+            self.compare_panel.close_view()
         if self.shortcuts_dialog is not None:
             self.shortcuts_dialog.close()
         super().closeEvent(event)

@@ -102,6 +102,15 @@ class LabSettings:
     def export_folder(self, folder: str) -> None:
         self._set("export/folder", str(folder))
 
+    @property
+    def training_folder(self) -> str:
+        """The last run folder the training panel used."""
+        return str(self._get("training/folder", "") or "")
+
+    @training_folder.setter
+    def training_folder(self, folder: str) -> None:
+        self._set("training/folder", str(folder))
+
     def window_geometry(self) -> QByteArray | None:
         value = self._get("window/geometry")
         return value if isinstance(value, QByteArray) and not value.isEmpty() else None

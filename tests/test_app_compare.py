@@ -148,6 +148,13 @@ def test_model_a_against_model_b(panel, tmp_path) -> None:
         assert panel.errors and "unknown action" in panel.errors[-1][1]
         np.testing.assert_array_equal(panel.state.clip.samples[1].joints, right.joints)
 
+        # Model A follows the lab's model until one is picked for A here.
+        one = load_model(default_source(1))
+        panel.main_state.set_model(one, default_source(1))
+        assert panel.sources["a"] == default_source(1)
+        items = [panel.action_list.item(r).text() for r in range(panel.action_list.count())]
+        assert items == list(one.class_names) and panel.action in one.class_names
+
 
 def test_window_exports_the_comparison(qtbot, main_state, tmp_path) -> None:
     requests = [VideoRequest(VideoSettings(160, 96), "gif"), VideoRequest(VideoSettings(160, 96))]

@@ -1,4 +1,8 @@
-"""Rendering subcommands of ``main.py``: ``montage`` and ``plot-training``."""
+"""Rendering subcommands of ``main.py``: ``montage``, ``plot-training`` and ``render``.
+
+Bad input raises ValueError, which ``core.cli.run_subcommand`` prints as one line on stderr
+with exit status 2.
+"""
 
 from __future__ import annotations
 
@@ -22,6 +26,19 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--until", type=int, default=None, help="last iteration to plot")
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_plot_training)
+
+    r = sub.add_parser("render", help="render a generated clip to an MP4 (H.264) or GIF video")
+    r.add_argument("--checkpoint", default="default", help="'default' or a model .safetensors")
+    r.add_argument("--action", required=True, help="action name or index (see 'actions')")
+    r.add_argument("--persons", type=int, default=None, help="persons (picks the default model)")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--frames", type=int, default=None, help="clip length (default: the model's)")
+    r.add_argument("--size", default="640x480", help="WIDTHxHEIGHT in pixels")
+    r.add_argument("--fps", type=float, default=None, help="playback rate (default: the clip's)")
+    r.add_argument("--camera", default="front", help="front, side, top or follow")
+    r.add_argument("--no-antialias", action="store_true", help="faster, jagged edges")
+    r.add_argument("--out", required=True, help="output .mp4 or .gif")
+    r.set_defaults(func=cmd_render)
 
 
 def cmd_montage(args: argparse.Namespace) -> int:
@@ -59,4 +76,30 @@ def cmd_plot_training(args: argparse.Namespace) -> int:
         runs[name or Path(path).name] = rows
     plot_runs(runs, args.out, window=args.window)
     print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    import os
+
+    if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+        # Headless: go straight to EGL instead of VTK trying (and warning about) X first.
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    from core.sampling import MotionSampler
+    from viewers.video import VideoSettings, check_settings, parse_size, video_format, write_video
+
+    out = Path(args.out)
+    fmt = video_format(out)
+    width, height = parse_size(args.size)
+    settings = VideoSettings(width, height, args.fps, args.camera, not args.no_antialias)
+    check_settings(settings, fmt)
+    folder = out.parent if str(out.parent) else Path(".")
+    if not folder.is_dir():
+        raise ValueError(f"{out}: output folder {folder} does not exist")
+    sampler = MotionSampler.from_spec(args.checkpoint, args.persons)
+    motion = sampler.sample(args.action, args.seed, None, args.frames, args.persons)
+    write_video(motion, out, settings)
+    fps = settings.fps or motion.fps
+    print(f"wrote {out}: {motion.num_frames} frames, {width}x{height}, {fps:g} fps, "
+          f"action {motion.action}, seed {motion.seed}")  # fmt: skip
     return 0

@@ -1,9 +1,8 @@
-"""Dock panels of the lab window. Each one edits the `AppState` and mirrors it back.
+"""Dock panels and tabs of the lab window. Each one edits its `AppState` and mirrors it back."""
 
-Planned next to these: a training panel and a comparison view.
-"""
-
+from app.panels.compare import ComparePanel
 from app.panels.generation import GenerationPanel
 from app.panels.playback import PlaybackBar
+from app.panels.training import TrainingPanel
 
-__all__ = ["GenerationPanel", "PlaybackBar"]
+__all__ = ["ComparePanel", "GenerationPanel", "PlaybackBar", "TrainingPanel"]

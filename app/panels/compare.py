@@ -1,0 +1,388 @@
+"""The comparison tab: a real clip next to a generated one, or model A next to model B.
+
+`ComparePanel` holds the controls (mode, action, clip index of the data set, seed, the two
+models), a `CompareView` and a `PlaybackBar`. It has its own `AppState` and
+`PlaybackClock`: the state's clip carries both motions (``clip.samples``, left and right)
+and one frame counter, so the two sides always show the same moment (a shorter side holds
+its last pose). The view is one `QtInteractor` with two renderers whose fixed-preset
+cameras are linked (`viewers.side_by_side.SideBySideScene`).
+
+Real clips come from the embedded synthetic data set, exactly as training sees it: clip
+``index`` of action ``a`` is `core.data.synthetic.synthesize` with the data set's random
+stream ``(seed 0, label, index)``. Both sides are centred on the ground for the shared
+camera.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from enum import StrEnum
+
+import numpy as np
+from PySide6.QtCore import QSignalBlocker, Qt, QTimer, Signal
+from PySide6.QtWidgets import (
+    QComboBox,
+    QFileDialog,
+    QFormLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QLabel,
+    QListWidget,
+    QSpinBox,
+    QVBoxLayout,
+    QWidget,
+)
+
+from app.errors import ErrorReporter
+from app.models import ModelLoadError, default_source, display_name, load_model
+from app.panels.playback import PlaybackBar
+from app.playback import PlaybackClock
+from app.settings import LabSettings
+from app.state import MAX_SEED, AppState, Clip
+from core.data.dataset import SYNTHETIC_CLIPS_PER_ACTION
+from core.data.synthetic import actions_for, synthesize
+from core.motion import Motion
+from core.sampling import MotionSampler, SamplingError, available_default_persons
+from viewers.side_by_side import SideBySideScene, centred
+
+os.environ.setdefault("QT_API", "pyside6")
+from pyvistaqt import QtInteractor  # noqa: E402
+
+OPEN_ITEM = "__open__"
+DEBOUNCE_MS = 40
+DATA_SEED = 0  # the seed of the default data set (`load_dataset("synthetic", P)`)
+
+
+class CompareMode(StrEnum):
+    REAL = "real"  # a data set clip | model A's sample
+    MODELS = "models"  # model A's sample | model B's sample
+
+
+def real_clip(action: str, persons: int, index: int, seed: int = DATA_SEED) -> Motion:
+    """Clip ``index`` of ``action`` in the synthetic data set for ``persons`` persons."""
+    names = actions_for(persons)
+    if action not in names:
+        raise ValueError(
+            f"the synthetic data set for {persons} person(s) has no action {action!r}; "
+            f"it has: {', '.join(names)}"
+        )
+    if not 0 <= index < SYNTHETIC_CLIPS_PER_ACTION:
+        raise ValueError(f"clip index must be 0..{SYNTHETIC_CLIPS_PER_ACTION - 1}, got {index}")
+    rng = np.random.default_rng((seed, names.index(action), index))
+    motion = synthesize(action, persons, rng)
+    motion.metadata.update(source="synthetic", index=index)
+    return motion
+
+
+class CompareView(QWidget):
+    """Two renderers in one `QtInteractor`, drawing ``state.clip.samples`` side by side at
+    ``state.frame``. ``drawn`` is emitted after a new pair was rendered."""
+
+    drawn = Signal()
+
+    def __init__(self, state: AppState, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.state = state
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        self.plotter = QtInteractor(
+            self, shape=(1, 2), auto_update=False, border=True, border_color="#D0D0D0"
+        )
+        layout.addWidget(self.plotter)
+        self.scene: SideBySideScene | None = None
+        self.camera_preset = "front"
+        state.clip_changed.connect(self.show_clip)
+        state.frame_changed.connect(self.show_frame)
+
+    def show_clip(self, clip: Clip) -> None:
+        titles = clip.metadata.get("titles", ("", ""))
+        frame = min(self.state.frame, clip.num_frames - 1)
+        if self.scene is None:
+            self.scene = SideBySideScene(
+                self.plotter, clip.samples, titles=titles, camera=self.camera_preset
+            )
+            self.scene.set_frame(frame, render=self.isVisible())
+        else:
+            self.scene.set_motions(clip.samples, titles=titles, render=False)
+            self.scene.set_frame(frame, render=self.isVisible())
+        self.drawn.emit()
+
+    def show_frame(self, frame: int) -> None:
+        if self.scene is not None and frame < self.scene.num_frames:
+            self.scene.set_frame(frame, render=self.isVisible())
+
+    def set_camera(self, preset: str) -> None:
+        self.camera_preset = preset
+        if self.scene is not None:
+            self.scene.set_camera(preset, render=self.isVisible())
+
+    def close_plotter(self) -> None:
+        self.plotter.close()
+
+
+class ComparePanel(QWidget):
+    """Controls + side-by-side view + playback bar of the comparison tab.
+
+    Args:
+        main_state: the lab's state; model A is its model (until another is chosen for A),
+            the action starts as its action.
+        settings: recent model files (offered as model choices).
+        report_error: failures (a model that does not load, an action a model lacks).
+        ask_model_path: a model file chosen by the user (default: a `QFileDialog`).
+        manual_clock: playback only through ``clock.advance(ms)`` (tests).
+    """
+
+    def __init__(
+        self,
+        main_state: AppState,
+        settings: LabSettings,
+        report_error: ErrorReporter,
+        ask_model_path: Callable[[], str | None] | None = None,
+        *,
+        manual_clock: bool = False,
+        parent: QWidget | None = None,
+    ) -> None:
+        super().__init__(parent)
+        self.main_state = main_state
+        self.settings = settings
+        self.report_error = report_error
+        self.ask_model_path = ask_model_path or self._ask_model_path
+        self.state = AppState(self)
+        self.clock = PlaybackClock(self.state, self, manual=manual_clock)
+        self._samplers: dict[str, MotionSampler] = {}
+        if main_state.sampler is not None:
+            self._samplers[main_state.model_source] = main_state.sampler
+        self.sources = {"a": main_state.model_source or default_source(1), "b": ""}
+        self.sources["b"] = self.sources["a"]
+        self.follow_main_model = True  # model A is the lab's model until chosen here
+        main_state.model_changed.connect(self._on_main_model)
+
+        self._debounce = QTimer(self, singleShot=True, interval=DEBOUNCE_MS)
+        self._debounce.timeout.connect(self.refresh)
+
+        column = QVBoxLayout(self)
+        column.setContentsMargins(0, 0, 0, 0)
+        row = QHBoxLayout()
+        row.addWidget(self._build_controls())
+        self.view = CompareView(self.state, self)
+        row.addWidget(self.view, stretch=1)
+        self.playback_bar = PlaybackBar(self.state, self)
+        self.playback_bar.camera_chosen.connect(self.view.set_camera)
+        column.addLayout(row, stretch=1)
+        column.addWidget(self.playback_bar)
+        self._show_models()
+        self._show_actions()
+
+    # --- building -----------------------------------------------------------------------
+
+    def _build_controls(self) -> QWidget:
+        column = QWidget(self)
+        column.setMaximumWidth(260)
+        layout = QVBoxLayout(column)
+        box = QGroupBox("Compare", column)
+        form = QFormLayout(box)
+        self.mode_box = QComboBox(box)
+        self.mode_box.addItem("Real vs generated", CompareMode.REAL.value)
+        self.mode_box.addItem("Model A vs model B", CompareMode.MODELS.value)
+        self.mode_box.currentIndexChanged.connect(self._on_mode)
+        self.model_a_box = QComboBox(box)
+        self.model_a_box.activated.connect(lambda i: self._on_model_chosen("a", i))
+        self.model_b_box = QComboBox(box)
+        self.model_b_box.activated.connect(lambda i: self._on_model_chosen("b", i))
+        self.seed_spin = QSpinBox(box)
+        self.seed_spin.setRange(0, MAX_SEED)
+        self.seed_spin.valueChanged.connect(self.schedule)
+        form.addRow("Mode", self.mode_box)
+        form.addRow("Model A", self.model_a_box)
+        form.addRow("Model B", self.model_b_box)
+        form.addRow("Seed", self.seed_spin)
+        layout.addWidget(box)
+
+        data = QGroupBox("Data set (synthetic)", column)
+        data_form = QVBoxLayout(data)
+        self.action_list = QListWidget(data)
+        self.action_list.currentTextChanged.connect(self.schedule)
+        self.clip_spin = QSpinBox(data)
+        self.clip_spin.setRange(0, SYNTHETIC_CLIPS_PER_ACTION - 1)
+        self.clip_spin.setToolTip("Which real clip of the action (the data set's clip index)")
+        self.clip_spin.valueChanged.connect(self.schedule)
+        clip_row = QHBoxLayout()
+        clip_row.addWidget(QLabel("Clip", data))
+        clip_row.addWidget(self.clip_spin, stretch=1)
+        data_form.addWidget(self.action_list, stretch=1)
+        data_form.addLayout(clip_row)
+        layout.addWidget(data, stretch=1)
+        self.info_label = QLabel(column)
+        self.info_label.setWordWrap(True)
+        layout.addWidget(self.info_label)
+        self._on_mode()
+        return column
+
+    # --- controls -----------------------------------------------------------------------
+
+    @property
+    def mode(self) -> CompareMode:
+        return CompareMode(self.mode_box.currentData())
+
+    def set_mode(self, mode: CompareMode | str) -> None:
+        self.mode_box.setCurrentIndex(self.mode_box.findData(CompareMode(mode).value))
+
+    def set_action(self, action: str) -> None:
+        matches = self.action_list.findItems(action, Qt.MatchFlag.MatchExactly)
+        if not matches:
+            raise ValueError(f"no action {action!r} to compare")
+        self.action_list.setCurrentItem(matches[0])
+
+    @property
+    def action(self) -> str:
+        item = self.action_list.currentItem()
+        return item.text() if item is not None else ""
+
+    def _on_mode(self, *_args) -> None:
+        real = self.mode == CompareMode.REAL
+        self.clip_spin.setEnabled(real)
+        self.model_b_box.setEnabled(not real)
+        self.schedule()
+
+    def sampler(self, side: str) -> MotionSampler:
+        """The loaded model of side ``"a"`` or ``"b"``; raises `ModelLoadError`."""
+        source = self.sources[side]
+        if source not in self._samplers:
+            self._samplers[source] = load_model(source)
+        return self._samplers[source]
+
+    def set_model(self, side: str, source: str) -> bool:
+        """Use model ``source`` on side ``side``; a failure is reported, the old one stays."""
+        try:
+            sampler = self._samplers.get(source) or load_model(source)
+        except ModelLoadError as exc:
+            self.report_error("Could not load the model", str(exc))
+            self._show_models()
+            return False
+        self._samplers[source] = sampler
+        self.sources[side] = source
+        self._show_models()
+        if side == "a":
+            self._show_actions()
+        self.schedule()
+        return True
+
+    def _on_main_model(self, sampler: MotionSampler) -> None:
+        if not self.follow_main_model:
+            return
+        source = self.main_state.model_source
+        self._samplers[source] = sampler
+        self.sources["a"] = source
+        self._show_models()
+        self._show_actions()
+        self.schedule()
+
+    def _on_model_chosen(self, side: str, index: int) -> None:
+        box = self.model_a_box if side == "a" else self.model_b_box
+        source = box.itemData(index)
+        if side == "a":
+            self.follow_main_model = False
+        if source == OPEN_ITEM:
+            path = self.ask_model_path()
+            if path:
+                self.set_model(side, path)
+            else:
+                self._show_models()
+        elif source and source != self.sources[side]:
+            self.set_model(side, source)
+
+    def _ask_model_path(self) -> str | None:
+        path, _ = QFileDialog.getOpenFileName(
+            self, "Open a model", "", "Generator models (*.safetensors);;All files (*)"
+        )
+        return path or None
+
+    def _show_models(self) -> None:
+        sources = [default_source(p) for p in available_default_persons()]
+        for source in (*self.sources.values(), *self.settings.recent_models):
+            if source and source not in sources:
+                sources.append(source)
+        for side, box in (("a", self.model_a_box), ("b", self.model_b_box)):
+            with QSignalBlocker(box):
+                box.clear()
+                for source in sources:
+                    box.addItem(display_name(source), source)
+                    box.setItemData(box.count() - 1, source, Qt.ItemDataRole.ToolTipRole)
+                box.insertSeparator(box.count())
+                box.addItem("Open…", OPEN_ITEM)
+                box.setCurrentIndex(max(box.findData(self.sources[side]), 0))
+
+    def _show_actions(self) -> None:
+        try:
+            names = self.sampler("a").class_names
+        except ModelLoadError as exc:
+            self.report_error("Could not load the model", str(exc))
+            names = ()
+        current = self.action or self.main_state.action
+        with QSignalBlocker(self.action_list):
+            self.action_list.clear()
+            self.action_list.addItems(list(names))
+            matches = self.action_list.findItems(current, Qt.MatchFlag.MatchExactly)
+            self.action_list.setCurrentItem(matches[0] if matches else self.action_list.item(0))
+
+    # --- the pair -----------------------------------------------------------------------
+
+    def schedule(self, *_args) -> None:
+        self._debounce.start()
+
+    def pair(self) -> tuple[tuple[Motion, Motion], tuple[str, str]]:
+        """The two clips the controls describe and their titles; raises ValueError
+        (`SamplingError`, `ModelLoadError`) when they cannot be made."""
+        action, seed = self.action, self.seed_spin.value()
+        if not action:
+            raise ValueError("choose an action")
+        model_a = self.sampler("a")
+        generated = model_a.sample(action, seed)
+        title_a = f"{display_name(self.sources['a'])} · seed {seed}"
+        if self.mode == CompareMode.REAL:
+            index = self.clip_spin.value()
+            real = real_clip(action, model_a.persons, index)
+            return (centred(real), centred(generated)), (
+                f"real · clip {index}",
+                f"generated · {title_a}",
+            )
+        model_b = self.sampler("b")
+        other = model_b.sample(action, seed)
+        return (centred(generated), centred(other)), (
+            f"A · {title_a}",
+            f"B · {display_name(self.sources['b'])} · seed {seed}",
+        )
+
+    def refresh(self) -> bool:
+        """Make and show the pair now; failures are reported (the old pair stays)."""
+        self._debounce.stop()
+        try:
+            (left, right), titles = self.pair()
+        except (ValueError, SamplingError) as exc:
+            self.report_error("Cannot compare", str(exc))
+            return False
+        longest = left if left.num_frames >= right.num_frames else right
+        clip = Clip(
+            motion=longest,
+            samples=(left, right),
+            persons_per_sample=left.num_persons,
+            metadata={"titles": titles, "mode": self.mode.value},
+        )
+        self.state.set_clip(clip)
+        self.info_label.setText(
+            f"{titles[0]}: {left.num_frames} frames\n{titles[1]}: {right.num_frames} frames"
+        )
+        return True
+
+    def flush(self) -> None:
+        """Run a scheduled refresh now (tests)."""
+        if self._debounce.isActive():
+            self.refresh()
+
+    def close_view(self) -> None:
+        """Stop the clock and free the render window (while its GL context exists)."""
+        self._debounce.stop()
+        self.clock.stop()
+        self.state.set_playing(False)
+        self.view.close_plotter()

@@ -1,0 +1,403 @@
+"""`TrainingPanel`: train a model in the background and watch it learn.
+
+The panel edits a `TrainingRequest` (data, persons, iterations, batch size, checkpoint
+interval, run folder) and drives a `TrainingController`: Start, Pause / Continue, Stop (the
+run saves a checkpoint), Resume run (continue a stopped run from its folder). Live
+pyqtgraph plots show the D and G losses, D(real) and D(fake) and iterations per second; a
+label shows the iteration and the time left. Preview asks the run for a fresh checkpoint
+(or takes the folder's latest ``model.safetensors`` when nothing runs) and emits
+``preview_requested(path)``, which the window turns into a sample in the viewport.
+
+Plots are redrawn at most every `PLOT_INTERVAL_MS` (events may arrive much faster).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Qt, QTimer, Signal
+from PySide6.QtWidgets import (
+    QComboBox,
+    QFileDialog,
+    QFormLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QLabel,
+    QLineEdit,
+    QPushButton,
+    QSpinBox,
+    QVBoxLayout,
+    QWidget,
+)
+
+from app.errors import ErrorReporter
+from app.settings import LabSettings
+from app.training import (
+    TrainingController,
+    TrainingRequest,
+    TrainingStatus,
+    can_resume,
+    rate_and_eta,
+)
+from core.training import Progress
+from viewers.training_plot import read_metrics
+
+PLOT_INTERVAL_MS = 250
+RATE_WINDOW_S = 10.0  # iterations/s is measured over this much recent wall time
+DATA_SETS = ("synthetic",)
+PERSON_CHOICES = (1, 2, 3, 4, 5)
+FolderChooser = Callable[[str], str | None]  # (start folder) -> folder or None
+
+_CURVES = {  # key: (plot, label, colour, dashed)
+    "d_loss": ("losses", "D loss", "#0072B2", False),
+    "g_loss": ("losses", "G loss", "#D55E00", False),
+    "d_real": ("scores", "D(real)", "#009E73", False),
+    "d_fake": ("scores", "D(fake)", "#CC79A7", True),
+    "rate": ("rate", "iterations/s", "#404040", False),
+}
+
+
+def format_duration(seconds: float | None) -> str:
+    if seconds is None:
+        return "–"
+    seconds = int(round(seconds))
+    hours, rest = divmod(seconds, 3600)
+    minutes, secs = divmod(rest, 60)
+    if hours:
+        return f"{hours} h {minutes:02d} min"
+    if minutes:
+        return f"{minutes} min {secs:02d} s"
+    return f"{secs} s"
+
+
+class TrainingPanel(QWidget):
+    """The Training dock.
+
+    Args:
+        controller: runs the training (its factory decides which model is trained).
+        settings: remembers the last run folder.
+        report_error: shows failures (bad folder, a run that failed).
+        ask_folder: returns a folder chosen by the user (default: a `QFileDialog`).
+    """
+
+    preview_requested = Signal(str)  # path of a model.safetensors
+
+    def __init__(
+        self,
+        controller: TrainingController,
+        settings: LabSettings,
+        report_error: ErrorReporter,
+        ask_folder: FolderChooser | None = None,
+        parent: QWidget | None = None,
+    ) -> None:
+        super().__init__(parent)
+        self.controller = controller
+        self.settings = settings
+        self.report_error = report_error
+        self.ask_folder = ask_folder or self._ask_folder
+        self.series: dict[str, tuple[list[float], list[float]]] = {k: ([], []) for k in _CURVES}
+        self.total = 0
+        self._rate_samples: list[tuple[float, int]] = []
+        self._preview_pending = False
+        self._dirty = False
+
+        layout = QVBoxLayout(self)
+        layout.addWidget(self._build_run_box())
+        layout.addLayout(self._build_buttons())
+        self.status_label = QLabel("not running", self)
+        self.status_label.setWordWrap(True)
+        self.status_label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        layout.addWidget(self.status_label)
+        self.plots = self._build_plots()
+        for plot in self.plots.values():
+            layout.addWidget(plot)
+        layout.addStretch(1)
+
+        self._plot_timer = QTimer(self, singleShot=True, interval=PLOT_INTERVAL_MS)
+        self._plot_timer.timeout.connect(self.refresh_plots)
+        controller.progress.connect(self._on_progress)
+        controller.started.connect(self._on_started)
+        controller.saved.connect(self._on_saved)
+        controller.finished.connect(self._on_finished)
+        controller.failed.connect(lambda message: self.report_error("Training failed", message))
+        controller.status_changed.connect(self._show_status)
+        self._show_status(controller.status.value)
+
+    # --- building -----------------------------------------------------------------------
+
+    def _build_run_box(self) -> QGroupBox:
+        box = QGroupBox("Run", self)
+        form = QFormLayout(box)
+        self.data_box = QComboBox(box)
+        self.data_box.addItems(DATA_SETS)
+        self.data_box.setToolTip("Training data: the embedded procedural data set")
+        self.persons_box = QComboBox(box)
+        for persons in PERSON_CHOICES:
+            self.persons_box.addItem(str(persons), persons)
+        self.iterations_spin = QSpinBox(box)
+        self.iterations_spin.setRange(1, 10_000_000)
+        self.iterations_spin.setValue(20_000)
+        self.iterations_spin.setToolTip("Total iterations (for a resumed run: the new total)")
+        self.batch_spin = QSpinBox(box)
+        self.batch_spin.setRange(1, 4096)
+        self.batch_spin.setValue(64)
+        self.checkpoint_spin = QSpinBox(box)
+        self.checkpoint_spin.setRange(1, 1_000_000)
+        self.checkpoint_spin.setValue(500)
+        self.checkpoint_spin.setToolTip("Save a checkpoint every this many iterations")
+        self.folder_edit = QLineEdit(self.settings.training_folder or _new_run_folder(), box)
+        self.folder_edit.setToolTip("Run folder: metrics.jsonl, model.safetensors, checkpoints")
+        self.browse_button = QPushButton("…", box)
+        self.browse_button.setToolTip("Choose the run folder")
+        self.browse_button.clicked.connect(self._browse)
+        folder_row = QHBoxLayout()
+        folder_row.addWidget(self.folder_edit, stretch=1)
+        folder_row.addWidget(self.browse_button)
+        form.addRow("Data", self.data_box)
+        form.addRow("Persons", self.persons_box)
+        form.addRow("Iterations", self.iterations_spin)
+        form.addRow("Batch size", self.batch_spin)
+        form.addRow("Checkpoint every", self.checkpoint_spin)
+        form.addRow("Folder", folder_row)
+        return box
+
+    def _build_buttons(self) -> QVBoxLayout:
+        self.start_button = QPushButton("Start", self)
+        self.start_button.setToolTip("Train a new model into the run folder")
+        self.start_button.clicked.connect(lambda: self.start(resume=False))
+        self.pause_button = QPushButton("Pause", self)
+        self.pause_button.setCheckable(True)
+        self.pause_button.setToolTip("Pause / continue the run in progress")
+        self.pause_button.toggled.connect(self._on_pause_toggled)
+        self.stop_button = QPushButton("Stop", self)
+        self.stop_button.setToolTip("End the run after this iteration and save a checkpoint")
+        self.stop_button.clicked.connect(self.stop)
+        self.resume_button = QPushButton("Resume run", self)
+        self.resume_button.setToolTip("Continue the stopped run in the folder")
+        self.resume_button.clicked.connect(lambda: self.start(resume=True))
+        self.preview_button = QPushButton("Preview", self)
+        self.preview_button.setToolTip("Show a sample of the run's latest model in the viewport")
+        self.preview_button.clicked.connect(self.preview)
+        column = QVBoxLayout()
+        first, second = QHBoxLayout(), QHBoxLayout()
+        for button in (self.start_button, self.pause_button, self.stop_button):
+            first.addWidget(button)
+        for button in (self.resume_button, self.preview_button):
+            second.addWidget(button)
+        column.addLayout(first)
+        column.addLayout(second)
+        return column
+
+    def _build_plots(self) -> dict[str, pg.PlotWidget]:
+        plots = {}
+        for name, title in (
+            ("losses", "losses"),
+            ("scores", "D(real), D(fake)"),
+            ("rate", "iterations/s"),
+        ):
+            plot = pg.PlotWidget(self, background="w", title=title)
+            plot.setFixedHeight(150)
+            plot.setMenuEnabled(False)
+            plot.showGrid(x=True, y=True, alpha=0.3)
+            plot.setLabel("bottom", "iteration")
+            if name != "rate":
+                plot.addLegend(offset=(-5, 5))
+            plots[name] = plot
+        self.curves: dict[str, pg.PlotDataItem] = {}
+        for key, (plot, label, colour, dashed) in _CURVES.items():
+            style = Qt.PenStyle.DashLine if dashed else Qt.PenStyle.SolidLine
+            pen = pg.mkPen(colour, width=1.5, style=style)
+            self.curves[key] = plots[plot].plot(pen=pen, name=label)
+        return plots
+
+    # --- commands -----------------------------------------------------------------------
+
+    def request(self, resume: bool = False) -> TrainingRequest:
+        """The request the controls describe."""
+        return TrainingRequest(
+            out_dir=Path(self.folder_edit.text().strip()).expanduser(),
+            data=self.data_box.currentText(),
+            persons=int(self.persons_box.currentData()),
+            iterations=self.iterations_spin.value(),
+            batch_size=self.batch_spin.value(),
+            checkpoint_every=self.checkpoint_spin.value(),
+            resume=resume,
+        )
+
+    def start(self, resume: bool = False) -> bool:
+        """Start a new run (or resume the folder's); errors are reported. Returns whether
+        training started."""
+        if not self.folder_edit.text().strip():
+            self.report_error("Cannot start training", "choose a run folder first")
+            return False
+        try:
+            request = self.controller.start(self.request(resume))
+        except (ValueError, OSError) as exc:
+            self.report_error("Cannot start training", str(exc))
+            return False
+        self.settings.training_folder = str(request.out_dir)
+        _quietly_set(self.persons_box, self.persons_box.findData(request.persons))
+        self.clear_plots()
+        self.total = request.iterations
+        return True
+
+    def pause(self) -> None:
+        self.pause_button.setChecked(True)
+
+    def resume(self) -> None:
+        self.pause_button.setChecked(False)
+
+    def _on_pause_toggled(self, paused: bool) -> None:
+        if paused:
+            self.controller.pause()
+        else:
+            self.controller.resume()
+            self._rate_samples.clear()  # the pause is not training time
+        self._show_status(self.controller.status.value)
+
+    def stop(self) -> None:
+        self.controller.stop()
+
+    def preview(self) -> None:
+        """A sample of the newest model: a running run writes a checkpoint first."""
+        if self.controller.active and self.controller.save_soon():
+            self._preview_pending = True
+            self.status_label.setText(self.status_label.text() + " · saving a checkpoint…")
+            return
+        model = Path(self.folder_edit.text().strip()).expanduser() / "model.safetensors"
+        if not model.is_file():
+            self.report_error("Nothing to preview", f"{model} does not exist yet")
+            return
+        self.preview_requested.emit(str(model))
+
+    def _ask_folder(self, start: str) -> str | None:
+        folder = QFileDialog.getExistingDirectory(self, "Run folder", start)
+        return folder or None
+
+    def _browse(self) -> None:
+        folder = self.ask_folder(self.folder_edit.text())
+        if folder:
+            self.folder_edit.setText(folder)
+            self._show_status(self.controller.status.value)
+
+    # --- controller → panel -------------------------------------------------------------
+
+    def _on_started(self, first: int, total: int) -> None:
+        self.total = total
+        self._rate_samples = [(time.monotonic(), first)]
+        if first > 0:  # a resumed run: its history (the log was cut back to the checkpoint)
+            try:
+                rows = read_metrics(self.controller.request.out_dir)
+            except (OSError, ValueError):
+                rows = []
+            for row in rows:
+                self._append(row["iteration"], row, rate=None)
+            self.refresh_plots()
+        self._show_status(self.controller.status.value)
+
+    def _on_progress(self, event: Progress) -> None:
+        now = time.monotonic()
+        self._rate_samples.append((now, event.iteration))
+        while len(self._rate_samples) > 2 and now - self._rate_samples[0][0] > RATE_WINDOW_S:
+            self._rate_samples.pop(0)
+        self.total = event.total
+        rate, _ = rate_and_eta(self._rate_samples, event.total)
+        self._append(event.iteration, event.to_dict(), rate)
+        self._show_status(self.controller.status.value)
+        if not self._plot_timer.isActive():
+            self._plot_timer.start()
+
+    def _append(self, iteration: int, values: dict, rate: float | None) -> None:
+        for key in ("d_loss", "g_loss", "d_real", "d_fake"):
+            xs, ys = self.series[key]
+            xs.append(float(iteration))
+            ys.append(float(values[key]))
+        if rate is not None:
+            xs, ys = self.series["rate"]
+            xs.append(float(iteration))
+            ys.append(rate)
+        self._dirty = True
+
+    def _on_saved(self, iteration: int) -> None:
+        if self._preview_pending:
+            self._preview_pending = False
+            self.preview_requested.emit(str(self.controller.request.out_dir / "model.safetensors"))
+
+    def _on_finished(self, iteration: int, checkpointed: bool) -> None:
+        with_pending = self._preview_pending
+        self._preview_pending = False
+        self.refresh_plots()
+        self.pause_button.setChecked(False)
+        self._show_status(TrainingStatus.IDLE.value)
+        if with_pending and checkpointed:
+            self.preview()
+
+    def clear_plots(self) -> None:
+        for xs, ys in self.series.values():
+            xs.clear()
+            ys.clear()
+        self._rate_samples.clear()
+        self._dirty = True
+        self.refresh_plots()
+
+    def refresh_plots(self) -> None:
+        """Redraw the curves from the points received so far."""
+        if not self._dirty:
+            return
+        self._dirty = False
+        for key, curve in self.curves.items():
+            xs, ys = self.series[key]
+            curve.setData(np.asarray(xs, dtype=float), np.asarray(ys, dtype=float))
+
+    def point_count(self, key: str) -> int:
+        """How many points curve ``key`` (d_loss, g_loss, d_real, d_fake, rate) shows."""
+        x, _ = self.curves[key].getData()
+        return 0 if x is None else len(x)
+
+    def _show_status(self, status: str) -> None:
+        status = TrainingStatus(status)
+        active = status != TrainingStatus.IDLE
+        folder = self.folder_edit.text().strip()
+        self.start_button.setEnabled(not active)
+        self.resume_button.setEnabled(not active and bool(folder) and can_resume(folder))
+        self.pause_button.setEnabled(status in (TrainingStatus.RUNNING, TrainingStatus.PAUSED))
+        self.stop_button.setEnabled(active and status != TrainingStatus.STOPPING)
+        self.pause_button.setText("Continue" if status == TrainingStatus.PAUSED else "Pause")
+        for widget in (
+            self.data_box,
+            self.persons_box,
+            self.iterations_spin,
+            self.batch_spin,
+            self.checkpoint_spin,
+            self.folder_edit,
+            self.browse_button,
+        ):
+            widget.setEnabled(not active)
+        iteration = self.controller.last_iteration
+        if status == TrainingStatus.IDLE:
+            text = f"not running (last iteration {iteration})" if iteration else "not running"
+        elif status == TrainingStatus.STARTING:
+            text = "starting: building the data set and the models…"
+        else:
+            rate, eta = rate_and_eta(self._rate_samples, self.total)
+            speed = f"{rate:.2f} it/s" if rate is not None else "– it/s"
+            text = f"{status.value}: iteration {iteration}/{self.total} · {speed}"
+            if status == TrainingStatus.RUNNING:
+                text += f" · ETA {format_duration(eta)}"
+        self.status_label.setText(text)
+
+
+def _new_run_folder() -> str:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return str(Path.home() / "ActFormerRuns" / f"run-{stamp}")
+
+
+def _quietly_set(box: QComboBox, index: int) -> None:
+    if index >= 0:
+        blocked = box.blockSignals(True)
+        box.setCurrentIndex(index)
+        box.blockSignals(blocked)

@@ -1,0 +1,368 @@
+"""Training in the background: a `QThread` worker that pulls `Trainer.steps()`.
+
+`TrainingController` owns the thread. ``start(request)`` builds a `Trainer` on the worker
+thread (through an injectable factory: tests pass a tiny model) and iterates its
+`Progress` events, handing each one to the GUI thread as a signal. Nothing in the loop
+ever waits for the GUI:
+
+* pause: the worker stops pulling events and waits on a `QWaitCondition` (the trainer is
+  left between two logged iterations); resume wakes it;
+* stop: `Trainer.request_stop()`, then the worker pulls until the iterator ends, which saves
+  a checkpoint (``model.safetensors`` + ``training_state.safetensors``);
+* resuming a run folder: the factory rebuilds the trainer from the folder's ``run.json``
+  and the worker calls `Trainer.resume()` before the first step.
+
+The app keeps ``log_every`` at 1 by default, so pausing and stopping take effect after the
+iteration in progress.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from enum import StrEnum
+from pathlib import Path
+
+from PySide6.QtCore import (
+    QCoreApplication,
+    QMutex,
+    QMutexLocker,
+    QObject,
+    QThread,
+    QWaitCondition,
+    Signal,
+    Slot,
+)
+
+from core.training import TRAINING_STATE, Progress, Trainer, TrainingConfig
+
+
+class TrainingStatus(StrEnum):
+    IDLE = "idle"  # nothing started yet, or the last run ended
+    STARTING = "starting"  # building the data set and the models
+    RUNNING = "running"
+    PAUSED = "paused"
+    STOPPING = "stopping"  # stop requested: finishing the iteration, saving the checkpoint
+
+
+@dataclass(frozen=True)
+class TrainingRequest:
+    """What the training panel asks for.
+
+    ``resume`` continues the run in ``out_dir`` (its ``run.json`` gives the data, persons and
+    model; ``iterations`` is the new total). ``options`` go to `TrainingConfig` as they are.
+    """
+
+    out_dir: Path
+    data: str = "synthetic"
+    persons: int = 1
+    iterations: int = 20000
+    batch_size: int = 64
+    resume: bool = False
+    log_every: int = 1
+    checkpoint_every: int = 500
+    seed: int = 0
+    options: dict = field(default_factory=dict)
+
+    def training_config(self, **saved) -> TrainingConfig:
+        """The run's `TrainingConfig`: ``saved`` (a resumed run's settings) overridden by the
+        request's iterations, batch size, logging and checkpoint intervals."""
+        fields = dict(saved)
+        fields.update(
+            iterations=self.iterations,
+            batch_size=self.batch_size,
+            log_every=self.log_every,
+            checkpoint_every=self.checkpoint_every,
+        )
+        fields.setdefault("seed", self.seed)
+        fields.update(self.options)
+        return TrainingConfig(**fields)
+
+
+TrainerFactory = Callable[[TrainingRequest], Trainer]
+
+
+def read_run_info(out_dir: str | Path) -> dict:
+    """A run folder's ``run.json``; raises ValueError when it is missing or unreadable."""
+    path = Path(out_dir) / "run.json"
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"{out_dir} is not a run folder ({path.name} not found)") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read the run description ({exc})") from None
+
+
+def can_resume(out_dir: str | Path) -> bool:
+    folder = Path(out_dir)
+    return (folder / TRAINING_STATE).is_file() and (folder / "run.json").is_file()
+
+
+def default_trainer_factory(request: TrainingRequest) -> Trainer:
+    """The full model on ``request.data``; a resumed run takes its model from ``run.json``."""
+    from core.data.dataset import load_dataset
+    from core.models.generator import GeneratorConfig
+
+    if not request.resume:
+        dataset = load_dataset(request.data, request.persons, seed=0)
+        return Trainer(dataset, request.out_dir, request.training_config())
+    info = read_run_info(request.out_dir)
+    extra = info.get("extra", {})
+    data = "synthetic" if extra.get("source") == "synthetic" else request.data
+    dataset = load_dataset(data, int(info["persons"]), seed=int(extra.get("seed", 0)))
+    saved = {k: v for k, v in info.get("training", {}).items() if k in _CONFIG_FIELDS}
+    return Trainer(
+        dataset,
+        request.out_dir,
+        request.training_config(**saved),
+        GeneratorConfig(**info["generator"]),
+        tuple(info.get("discriminator", {}).get("widths", ())) or None,
+    )
+
+
+_CONFIG_FIELDS = set(TrainingConfig.__dataclass_fields__)
+
+
+def prepare_request(request: TrainingRequest) -> TrainingRequest:
+    """Check a request on the GUI thread; raises ValueError saying what is wrong.
+
+    A new run needs a folder without a run in it; a resumed run needs one with a training
+    state, and more iterations than it has done (``persons`` is then read from the run).
+    """
+    if request.iterations < 1 or request.batch_size < 1:
+        raise ValueError("iterations and batch size must be at least 1")
+    folder = Path(request.out_dir)
+    if request.resume:
+        if not can_resume(folder):
+            raise ValueError(f"{folder}: no training state to resume ({TRAINING_STATE})")
+        info = read_run_info(folder)
+        return replace(request, persons=int(info.get("persons", request.persons)))
+    if (folder / TRAINING_STATE).exists():
+        raise ValueError(f"{folder} already holds a run; resume it or choose another folder")
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"{folder} is a file, not a folder")
+    return request
+
+
+class _Worker(QObject):
+    """Lives on the training thread for one run."""
+
+    progress = Signal(object)  # Progress
+    started_at = Signal(int, int)  # first iteration (0, or where a resumed run stood), total
+    saved = Signal(int)  # a checkpoint asked for with save_soon() was written at this iteration
+    finished = Signal(int, bool)  # last iteration, whether a checkpoint exists
+    failed = Signal(str)
+
+    def __init__(self, factory: TrainerFactory, request: TrainingRequest) -> None:
+        super().__init__()
+        self.factory, self.request = factory, request
+        self.trainer: Trainer | None = None
+        self._mutex = QMutex()
+        self._wake = QWaitCondition()
+        self._paused = False
+        self._stop = False
+        self._save_requested = False
+
+    # Called from the GUI thread.
+    def set_paused(self, paused: bool) -> None:
+        with QMutexLocker(self._mutex):
+            self._paused = paused
+            self._wake.wakeAll()
+
+    def stop(self) -> None:
+        with QMutexLocker(self._mutex):
+            self._stop = True
+            self._paused = False
+            if self.trainer is not None:
+                self.trainer.request_stop()
+            self._wake.wakeAll()
+
+    def save_soon(self) -> None:
+        """Write a checkpoint after the iteration in progress (at once while paused)."""
+        with QMutexLocker(self._mutex):
+            self._save_requested = True
+            self._wake.wakeAll()
+
+    def _between_steps(self, trainer: Trainer) -> None:
+        """Where the worker thread pauses, stops and saves on request."""
+        while True:
+            with QMutexLocker(self._mutex):
+                if self._stop:
+                    trainer.request_stop()
+                    return
+                save, self._save_requested = self._save_requested, False
+                if not save:
+                    if not self._paused:
+                        return
+                    self._wake.wait(self._mutex)
+                    continue
+            trainer.save()  # outside the lock: the GUI thread never waits for it
+            self.saved.emit(trainer.iteration)
+
+    @Slot()
+    def run(self) -> None:
+        trainer = None
+        try:
+            trainer = self.factory(self.request)
+            if self.request.resume:
+                trainer.resume()
+            with QMutexLocker(self._mutex):
+                self.trainer = trainer
+                if self._stop:
+                    trainer.request_stop()
+            self.started_at.emit(trainer.iteration, trainer.config.iterations)
+            for event in trainer.steps():
+                self.progress.emit(event)
+                self._between_steps(trainer)
+        except Exception as exc:  # noqa: BLE001 - reported in the panel; the app goes on
+            message = str(exc) if isinstance(exc, ValueError) else f"{type(exc).__name__}: {exc}"
+            self.failed.emit(message)
+        folder = Path(self.request.out_dir)
+        iteration = trainer.iteration if trainer is not None else 0
+        self.finished.emit(iteration, (folder / "model.safetensors").is_file())
+        QThread.currentThread().quit()  # the run is over: let the thread end (and be waited for)
+
+
+class TrainingController(QObject):
+    """Start, pause, resume and stop one training run at a time, off the GUI thread.
+
+    Signals: ``progress(Progress)`` per logged iteration, ``started(first, total)`` once the
+    models are built, ``saved(iteration)`` after a checkpoint asked for with `save_soon`,
+    ``finished(iteration, checkpointed)`` when the run's thread ended (stopped, done or
+    failed), ``failed(message)``, ``status_changed(str)`` (a `TrainingStatus`).
+    """
+
+    progress = Signal(object)
+    started = Signal(int, int)
+    saved = Signal(int)
+    finished = Signal(int, bool)
+    failed = Signal(str)
+    status_changed = Signal(str)
+
+    def __init__(self, factory: TrainerFactory | None = None, parent: QObject | None = None):
+        super().__init__(parent)
+        self.factory = factory or default_trainer_factory
+        self.status = TrainingStatus.IDLE
+        self.request: TrainingRequest | None = None
+        self.last_iteration = 0
+        self._thread: QThread | None = None
+        self._worker: _Worker | None = None
+
+    @property
+    def active(self) -> bool:
+        """A run's thread is alive (starting, running, paused or stopping)."""
+        return self._thread is not None
+
+    def _set_status(self, status: TrainingStatus) -> None:
+        if status != self.status:
+            self.status = status
+            self.status_changed.emit(status.value)
+
+    def start(self, request: TrainingRequest) -> TrainingRequest:
+        """Validate ``request`` (ValueError if it cannot run) and start it in the background."""
+        if self.active:
+            raise ValueError("a training run is already in progress")
+        request = prepare_request(request)
+        Path(request.out_dir).mkdir(parents=True, exist_ok=True)
+        self.request = request
+        thread = QThread(self)
+        thread.setObjectName("training")
+        worker = _Worker(self.factory, request)
+        worker.moveToThread(thread)
+        thread.started.connect(worker.run)
+        thread.finished.connect(worker.deleteLater)
+        worker.progress.connect(self._on_progress)
+        worker.started_at.connect(self._on_started)
+        worker.saved.connect(self.saved)
+        worker.failed.connect(self.failed)
+        worker.finished.connect(self._on_finished)
+        self._thread, self._worker = thread, worker
+        self._set_status(TrainingStatus.STARTING)
+        thread.start()
+        return request
+
+    def pause(self) -> None:
+        if self._worker is not None and self.status == TrainingStatus.RUNNING:
+            self._worker.set_paused(True)
+            self._set_status(TrainingStatus.PAUSED)
+
+    def resume(self) -> None:
+        if self._worker is not None and self.status == TrainingStatus.PAUSED:
+            self._worker.set_paused(False)
+            self._set_status(TrainingStatus.RUNNING)
+
+    def save_soon(self) -> bool:
+        """Ask for a checkpoint after the iteration in progress; ``saved`` follows. False
+        when no run is going."""
+        if self._worker is None or self.status in (TrainingStatus.STOPPING, TrainingStatus.IDLE):
+            return False
+        self._worker.save_soon()
+        return True
+
+    def stop(self) -> None:
+        """Ask the run to end; it finishes the iteration in progress and saves a checkpoint."""
+        if self._worker is not None and self.status != TrainingStatus.STOPPING:
+            self._worker.stop()
+            self._set_status(TrainingStatus.STOPPING)
+
+    def wait(self, timeout_ms: int | None = None) -> bool:
+        """Block until the run's thread ended (True) or ``timeout_ms`` passed (False), then
+        deliver what it reported. For closing the window and for tests."""
+        thread = self._thread
+        if thread is None:
+            return True
+        done = thread.wait() if timeout_ms is None else thread.wait(timeout_ms)
+        if done:
+            QCoreApplication.sendPostedEvents(self)  # the queued progress and finished signals
+            if self._thread is thread:  # finished was not delivered: clean up here
+                self._cleanup()
+        return done
+
+    def stop_and_wait(self, timeout_ms: int | None = None) -> bool:
+        self.stop()
+        return self.wait(timeout_ms)
+
+    @Slot(object)
+    def _on_progress(self, event: Progress) -> None:
+        self.last_iteration = event.iteration
+        self.progress.emit(event)
+
+    @Slot(int, int)
+    def _on_started(self, first: int, total: int) -> None:
+        self.last_iteration = first
+        if self.status == TrainingStatus.STARTING:
+            self._set_status(TrainingStatus.RUNNING)
+        self.started.emit(first, total)
+
+    @Slot(int, bool)
+    def _on_finished(self, iteration: int, checkpointed: bool) -> None:
+        self.last_iteration = iteration
+        self._cleanup()
+        self.finished.emit(iteration, checkpointed)
+
+    def _cleanup(self) -> None:
+        thread = self._thread  # the worker is deleted on its thread as that thread finishes
+        self._thread = self._worker = None
+        if thread is not None:
+            thread.quit()
+            thread.wait()
+            thread.deleteLater()
+        self._set_status(TrainingStatus.IDLE)
+
+
+def rate_and_eta(samples: list[tuple[float, int]], total: int) -> tuple[float | None, float | None]:
+    """Iterations per second over ``samples`` ``(monotonic seconds, iteration)`` (oldest
+    first) and the seconds left to ``total`` at that rate; None where unknown."""
+    if len(samples) < 2:
+        return None, None
+    (t0, i0), (t1, i1) = samples[0], samples[-1]
+    if t1 <= t0 or i1 <= i0:
+        return None, None
+    rate = (i1 - i0) / (t1 - t0)
+    return rate, max(total - i1, 0) / rate
+
+
+def now() -> float:
+    return time.monotonic()
