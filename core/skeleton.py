@@ -132,17 +132,17 @@ class Skeleton:
 
 
 def _side_of(joint_name: str) -> str | None:
+    """``"left"``/``"right"`` from names like ``LeftArm``, ``l_knee``, ``Hand_R``, ``LHip``."""
     n = joint_name.lower()
-    for side, marks in (
+    for side, (word, prefix, *suffixes) in (
         ("left", ("left", "l_", "_l", ".l")),
         ("right", ("right", "r_", "_r", ".r")),
     ):
-        if marks[0] in n or n.startswith(marks[1]) or n.endswith(marks[2]) or n.endswith(marks[3]):
+        if word in n or n.startswith(prefix) or n.endswith(tuple(suffixes)):
             return side
-    if n.startswith("l") and n[1:2].isupper() is False and joint_name[1:2].isupper():
-        return "left"
-    if n.startswith("r") and joint_name[1:2].isupper():
-        return "right"
+        # a capital side letter glued to a capitalised word: LHip, RShoulder
+        if joint_name[:1] == side[0].upper() and joint_name[1:2].isupper():
+            return side
     return None
 
 

@@ -70,3 +70,12 @@ def test_from_hierarchy_and_errors():
 
 def test_dict_round_trip():
     assert Skeleton.from_dict(NTU25.to_dict()) == NTU25
+
+
+def test_side_guessing_from_names():
+    names = ["Hips", "LeftArm", "l_knee", "Hand_R", "LHip", "RShoulder", "Lower", "Spine.L"]
+    sk = Skeleton.from_hierarchy("rig", [(names[0], None)] + [(n, "Hips") for n in names[1:]])
+    left = {sk.joint_names[i] for i in sk.left_joints}
+    right = {sk.joint_names[i] for i in sk.right_joints}
+    assert left == {"LeftArm", "l_knee", "LHip", "Spine.L"}
+    assert right == {"Hand_R", "RShoulder"}
