@@ -165,6 +165,8 @@ class MainWindow(QMainWindow):
         self.state.clip_changed.connect(self._on_clip)
 
         self._restore_window()
+        self.trails_action.setChecked(self.settings.trails)
+        self.ghost_action.setChecked(self.settings.ghost)
         if self.state.sampler is not None and self.state.clip is None:
             self.generator.generate_here()  # the window opens on a clip, not a blank view
         self._show_status()
@@ -210,6 +212,15 @@ class MainWindow(QMainWindow):
         view_menu = menus.addMenu("&View")
         view_menu.addAction(self.generation_dock.toggleViewAction())
         view_menu.addAction(self.training_dock.toggleViewAction())
+        view_menu.addSeparator()
+        self.trails_action = view_menu.addAction("Root &trails")
+        self.trails_action.setCheckable(True)
+        self.trails_action.setToolTip("Draw each person's root path over the frames so far")
+        self.trails_action.toggled.connect(self.set_trails)
+        self.ghost_action = view_menu.addAction("&Ghost of past frames")
+        self.ghost_action.setCheckable(True)
+        self.ghost_action.setToolTip("Draw fading poses of a few earlier frames")
+        self.ghost_action.toggled.connect(self.set_ghost)
         view_menu.addSeparator()
         self.compare_action = view_menu.addAction("&Compare real vs generated")
         self.compare_action.triggered.connect(lambda: self.tabs.setCurrentIndex(COMPARE_TAB))
@@ -304,12 +315,38 @@ class MainWindow(QMainWindow):
                 parent=self._compare_page,
             )
             self._compare_page.layout().addWidget(panel)
+            panel.view.set_trails(self.trails_action.isChecked())
+            panel.view.set_ghost(self.ghost_action.isChecked())
             panel.state.clip_changed.connect(lambda _clip: self._update_export_actions())
             self.compare_panel = panel
             panel.refresh()
         if self.tabs.currentIndex() != COMPARE_TAB:
             self.tabs.setCurrentIndex(COMPARE_TAB)
         return self.compare_panel
+
+    # --- view options -------------------------------------------------------------------
+
+    def set_trails(self, enabled: bool) -> None:
+        """View → Root trails, in both tabs; remembered in the settings."""
+        enabled = bool(enabled)
+        if self.trails_action.isChecked() != enabled:
+            self.trails_action.setChecked(enabled)  # comes back here through toggled
+            return
+        self.viewport.set_trails(enabled)
+        if self.compare_panel is not None:
+            self.compare_panel.view.set_trails(enabled)
+        self.settings.trails = enabled
+
+    def set_ghost(self, enabled: bool) -> None:
+        """View → Ghost of past frames, in both tabs; remembered in the settings."""
+        enabled = bool(enabled)
+        if self.ghost_action.isChecked() != enabled:
+            self.ghost_action.setChecked(enabled)
+            return
+        self.viewport.set_ghost(enabled)
+        if self.compare_panel is not None:
+            self.compare_panel.view.set_ghost(enabled)
+        self.settings.ghost = enabled
 
     # --- commands -----------------------------------------------------------------------
 

@@ -111,6 +111,33 @@ class LabSettings:
     def training_folder(self, folder: str) -> None:
         self._set("training/folder", str(folder))
 
+    @property
+    def trails(self) -> bool:
+        """View → Root trails."""
+        return _as_bool(self._get("view/trails", False))
+
+    @trails.setter
+    def trails(self, enabled: bool) -> None:
+        self._set("view/trails", bool(enabled))
+
+    @property
+    def ghost(self) -> bool:
+        """View → Ghost of past frames."""
+        return _as_bool(self._get("view/ghost", False))
+
+    @ghost.setter
+    def ghost(self, enabled: bool) -> None:
+        self._set("view/ghost", bool(enabled))
+
+    @property
+    def dataset_folder(self) -> str:
+        """The last prepared dataset cache the Compare tab browsed."""
+        return str(self._get("compare/dataset_folder", "") or "")
+
+    @dataset_folder.setter
+    def dataset_folder(self, folder: str) -> None:
+        self._set("compare/dataset_folder", str(folder))
+
     def window_geometry(self) -> QByteArray | None:
         value = self._get("window/geometry")
         return value if isinstance(value, QByteArray) and not value.isEmpty() else None
@@ -122,3 +149,10 @@ class LabSettings:
     def save_window(self, geometry: QByteArray, state: QByteArray) -> None:
         self._set("window/geometry", geometry)
         self._set("window/state", state)
+
+
+def _as_bool(value) -> bool:
+    """QSettings' INI files give booleans back as ``"true"`` / ``"false"``."""
+    if isinstance(value, str):
+        return value.strip().lower() in ("true", "1", "yes")
+    return bool(value)

@@ -34,6 +34,8 @@ class Viewport(QWidget):
         layout.addWidget(self.plotter)
         self.scene: SkeletonScene | None = None
         self.camera_preset = "front"
+        self.trails = False  # View → Root trails
+        self.ghost = False  # View → Ghost of past frames
         self.rebuilt = 0  # clips that needed new actors (the first one included)
         state.clip_changed.connect(self.show_clip)
         state.frame_changed.connect(self.show_frame)
@@ -46,7 +48,12 @@ class Viewport(QWidget):
         frame = min(self.state.frame, clip.num_frames - 1)
         if self.scene is None:
             self.scene = SkeletonScene(
-                self.plotter, clip.motion, camera=self.camera_preset, person_colours=colours
+                self.plotter,
+                clip.motion,
+                camera=self.camera_preset,
+                person_colours=colours,
+                trails=self.trails,
+                ghost=self.ghost,
             )
             self.scene.set_frame(frame)
             self.rebuilt += 1
@@ -62,6 +69,16 @@ class Viewport(QWidget):
         self.camera_preset = preset
         if self.scene is not None:
             self.scene.set_camera(preset)
+
+    def set_trails(self, enabled: bool) -> None:
+        self.trails = bool(enabled)
+        if self.scene is not None:
+            self.scene.set_trails(self.trails, render=self.isVisible())
+
+    def set_ghost(self, enabled: bool) -> None:
+        self.ghost = bool(enabled)
+        if self.scene is not None:
+            self.scene.set_ghost(self.ghost, render=self.isVisible())
 
     def close_plotter(self) -> None:
         """Free the VTK render window while its GL context still exists."""

@@ -20,7 +20,10 @@ from app.panels.compare import CompareMode, ComparePanel, real_clip
 from app.settings import LabSettings
 from app.state import AppState
 from app.video_export import VideoExportDialog, VideoRequest, VideoSource, with_suffix
+from core.data.cache import CacheWriter
+from core.data.cache import Clip as CacheClip
 from core.sampling import DEFAULT_MODELS
+from core.skeleton import NTU25
 from viewers.side_by_side import centred
 from viewers.video import VideoSettings
 
@@ -249,3 +252,82 @@ def test_decoded_mp4_of_the_lab_view(qtbot, main_state, tmp_path) -> None:
     window.close()
     window.deleteLater()
     QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
+
+
+def _tiny_cache(folder, persons: int, clips: dict[str, int], frames: int = 24):
+    """A prepared cache of hand-made clips (actions → clip count); returns its motions by
+    action, in the order written."""
+    written: dict[str, list[np.ndarray]] = {}
+    rng = np.random.default_rng(7)
+    with CacheWriter(folder, dataset="test", name="tiny", skeleton=NTU25,
+                     representation="limbs", persons=persons, fps=30.0) as writer:  # fmt: skip
+        for action, count in clips.items():
+            for i in range(count):
+                base = real_clip(ACTION, PERSONS, i).joints[:persons, :frames]
+                joints = (base + rng.normal(0, 0.01, base.shape)).astype(np.float32)
+                written.setdefault(action, []).append(joints)
+                writer.add(
+                    CacheClip(
+                        name=f"{action}-{i}",
+                        split="train",
+                        label=action,
+                        data=joints,
+                        joints=joints,
+                        bone_lengths=np.ones((persons, NTU25.num_joints), np.float32),
+                        origin=np.zeros(3, np.float32),
+                    )
+                )
+        writer.commit()
+    return written
+
+
+def test_browse_a_prepared_cache_by_action(panel, tmp_path, sampler) -> None:
+    written = _tiny_cache(tmp_path / "cache", PERSONS, {ACTION: 3, "handshake": 2})
+    assert panel.dataset_box.currentData() == "synthetic"  # the default
+    panel.ask_dataset_folder = lambda: str(tmp_path / "cache")
+    box = panel.dataset_box
+    box.setCurrentIndex(box.findData("__open__"))
+    box.activated.emit(box.currentIndex())
+    assert panel.errors == [] and panel.dataset is not None
+    assert panel.dataset_spec == str(tmp_path / "cache")
+    assert panel.settings.dataset_folder == str(tmp_path / "cache")
+    assert "tiny:train" in panel.data_box.title()
+    listed = [panel.action_list.item(i).text() for i in range(panel.action_list.count())]
+    assert listed == sorted([ACTION, "handshake"])
+
+    panel.set_action("handshake")
+    assert panel.clip_spin.maximum() == 1  # two handshake clips
+    panel.clip_spin.setValue(1)
+    assert panel.refresh() and panel.errors == []
+    real, generated = panel.state.clip.samples
+    np.testing.assert_allclose(
+        real.joints, centred(panel.dataset.clip("handshake", 1)).joints, atol=1e-6
+    )
+    np.testing.assert_allclose(
+        panel.dataset.clip("handshake", 1).joints, written["handshake"][1], atol=1e-6
+    )
+    assert real.action == "handshake" and generated.action == "handshake"
+    assert "handshake-1" in panel.view.scene.titles[0]
+
+    panel.set_action(ACTION)
+    assert panel.clip_spin.maximum() == 2
+    # Back to the synthetic data set: the model's actions and 64 clips per action again.
+    assert panel.set_dataset("synthetic") and panel.dataset is None
+    assert panel.action_list.count() == len(sampler.class_names)
+    assert panel.clip_spin.maximum() == 63
+    assert panel.action == ACTION
+
+
+def test_bad_cache_folders_are_reported(panel, tmp_path) -> None:
+    (tmp_path / "plain").mkdir()
+    assert not panel.set_dataset(str(tmp_path / "plain"))
+    assert not panel.set_dataset(str(tmp_path / "missing"))
+    _tiny_cache(tmp_path / "solo", 1, {"wave": 1})
+    assert not panel.set_dataset(str(tmp_path / "solo"))
+    titles = [title for title, _ in panel.errors]
+    assert titles == ["Could not open the data set"] * 3
+    assert "not a prepared cache" in panel.errors[0][1]
+    assert "no such folder" in panel.errors[1][1]
+    assert "1-person clips" in panel.errors[2][1]
+    assert panel.dataset is None and panel.dataset_box.currentData() == "synthetic"
+    assert panel.refresh()  # the synthetic data set still works

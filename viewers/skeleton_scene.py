@@ -10,6 +10,7 @@ code renders into an off-screen ``pyvista.Plotter`` (tests, video export) and in
 from __future__ import annotations
 
 from collections.abc import Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Literal
 
@@ -32,6 +33,10 @@ PERSON_COLOURS: tuple[str, ...] = (
 BACKGROUND = "white"
 GRID_COLOUR = "#B0B0B0"
 TEXT_COLOUR = "#202020"
+
+GHOST_STEPS: tuple[int, ...] = (3, 6, 9)  # frames back of each ghost pose, nearest first
+GHOST_OPACITIES: tuple[float, ...] = (0.35, 0.22, 0.12)
+TRAIL_WIDTH = 3.0
 
 CameraPreset = Literal["front", "side", "top", "follow"]
 CAMERA_PRESETS: tuple[str, ...] = ("front", "side", "top", "follow")
@@ -61,6 +66,15 @@ class _PersonActors:
     joints: pv.PolyData  # J points, one vertex cell per joint
     bones_actor: object = None
     joints_actor: object = None
+    trail: pv.PolyData | None = None  # the root's path up to the current frame
+    trail_actor: object = None
+    ghosts: list[pv.PolyData] | None = None  # one bone mesh per `GHOST_STEPS` entry
+    ghost_actors: list[object] | None = None
+
+    @property
+    def actors(self) -> list[object]:
+        extras = [self.trail_actor, *(self.ghost_actors or [])]
+        return [self.bones_actor, self.joints_actor, *(a for a in extras if a is not None)]
 
 
 class SkeletonScene:
@@ -85,6 +99,8 @@ class SkeletonScene:
         bone_width: float = 6.0,
         joint_size: float = 11.0,
         person_colours: Sequence[str] | None = None,
+        trails: bool = False,
+        ghost: bool = False,
     ) -> None:
         if motion.num_frames == 0:
             raise ValueError("SkeletonScene: the motion has no frames")
@@ -94,6 +110,8 @@ class SkeletonScene:
         self.camera_preset: CameraPreset = camera
         self._bone_width, self._joint_size = bone_width, joint_size
         self.person_colours: tuple[str, ...] = tuple(person_colours or PERSON_COLOURS)
+        self.trails, self.ghost = bool(trails), bool(ghost)
+        self._renderer = plotter.renderer  # this scene's subplot (side-by-side plotters)
         lo, hi = self._measure(motion)
 
         plotter.set_background(BACKGROUND)
@@ -175,7 +193,66 @@ class SkeletonScene:
             point_size=self._joint_size,
             render_points_as_spheres=True,
         )
-        return _PersonActors(bones, joints, bones_actor, joints_actor)
+        person = _PersonActors(bones, joints, bones_actor, joints_actor)
+        if self.trails:
+            self._add_trail(p, person)
+        if self.ghost:
+            self._add_ghosts(p, person)
+        return person
+
+    def _centre_rgb(self, p: int) -> np.ndarray:
+        return self._person_rgb(p)[0].astype(np.float64) / 255.0
+
+    def _add_trail(self, p: int, person: _PersonActors) -> None:
+        """The root trail's mesh and actor (built once, the first time trails are shown)."""
+        person.trail = pv.PolyData()
+        self._set_trail_points(person.trail, self.motion.joints[p, : self.frame + 1, 0])
+        with self._own_subplot():
+            person.trail_actor = self.plotter.add_mesh(
+                person.trail, color=self._centre_rgb(p), line_width=TRAIL_WIDTH, lighting=False
+            )
+
+    def _add_ghosts(self, p: int, person: _PersonActors) -> None:
+        """One faded bone mesh per `GHOST_STEPS` entry (built once, when first shown)."""
+        lines = np.array([(2, c, q) for c, q in self.motion.skeleton.bones])
+        person.ghosts, person.ghost_actors = [], []
+        for opacity in GHOST_OPACITIES:
+            mesh = pv.PolyData(self.motion.joints[p, self.frame].copy(), lines=lines)
+            with self._own_subplot():
+                actor = self.plotter.add_mesh(
+                    mesh, color=self._centre_rgb(p), opacity=opacity,
+                    line_width=0.6 * self._bone_width, lighting=False,
+                )  # fmt: skip
+            person.ghosts.append(mesh)
+            person.ghost_actors.append(actor)
+
+    @contextmanager
+    def _own_subplot(self):
+        """Make this scene's renderer the plotter's active one for a while (actors built
+        lazily must land in the scene's own subplot, whichever subplot is active)."""
+        renderers = self.plotter.renderers
+        before = renderers.active_index
+        mine = list(renderers).index(self._renderer)
+        renderers.set_active_renderer(*renderers.index_to_loc(mine))
+        try:
+            yield
+        finally:
+            renderers.set_active_renderer(*renderers.index_to_loc(before))
+
+    @staticmethod
+    def _set_trail_points(trail: pv.PolyData, root: np.ndarray) -> None:
+        """Overwrite ``trail`` in place with the polyline through ``root`` ``(n, 3)``."""
+        root = np.asarray(root, dtype=np.float32)
+        n = len(root)
+        trail.points = root
+        # One polyline cell over all points (a single point draws nothing).
+        trail.lines = np.concatenate(([n], np.arange(n))) if n >= 2 else np.empty(0, int)
+
+    def _recolour_extras(self, p: int, person: _PersonActors) -> None:
+        centre = self._centre_rgb(p)
+        for actor in (person.trail_actor, *(person.ghost_actors or [])):
+            if actor is not None:
+                actor.prop.color = centre
 
     def _caption_text(self) -> str:
         action = self.motion.action or "unlabelled"
@@ -221,10 +298,11 @@ class SkeletonScene:
                     rgb = self._person_rgb(p)
                     person.bones.cell_data["rgb"] = rgb[[c for c, _ in motion.skeleton.bones]]
                     person.joints.point_data["rgb"] = rgb
+                    self._recolour_extras(p, person)
         else:
             for person in self.persons:
-                self.plotter.remove_actor(person.bones_actor, render=False)
-                self.plotter.remove_actor(person.joints_actor, render=False)
+                for actor in person.actors:
+                    self.plotter.remove_actor(actor, render=False)
             self.persons = [self._add_person(p) for p in range(motion.num_persons)]
         if reset_camera if reset_camera is not None else not reuse:
             self.set_camera(self.camera_preset, render=False)
@@ -246,9 +324,50 @@ class SkeletonScene:
             points = self.motion.joints[p, i].copy()  # (J, 3)
             person.bones.points = points
             person.joints.points = points
+            self._update_extras(p, person)
         self.caption.input = self._caption_text()
         if self.camera_preset == "follow":
             self._aim(self._group_centre(), self.plotter.camera.position - self._focal())
+        if render:
+            self.plotter.render()
+
+    def _update_extras(self, p: int, person: _PersonActors) -> None:
+        """Move the trail and ghosts of person ``p`` to the current frame (when shown)."""
+        i = self.frame
+        if self.trails and person.trail is not None:
+            self._set_trail_points(person.trail, self.motion.joints[p, : i + 1, 0])
+        if self.ghost and person.ghosts is not None:
+            for k, mesh, actor in zip(GHOST_STEPS, person.ghosts, person.ghost_actors, strict=True):
+                # Before frame k there is no earlier pose to show: that ghost hides.
+                actor.SetVisibility(i - k >= 0)
+                mesh.points = self.motion.joints[p, max(i - k, 0)].copy()
+
+    # --- options ------------------------------------------------------------------------
+
+    def set_trails(self, enabled: bool, *, render: bool = True) -> None:
+        """Show or hide every person's root trail (no actor is added or removed)."""
+        self.trails = bool(enabled)
+        for p, person in enumerate(self.persons):
+            if person.trail_actor is None:
+                if not self.trails:
+                    continue
+                self._add_trail(p, person)
+            person.trail_actor.SetVisibility(self.trails)
+            self._update_extras(p, person)
+        if render:
+            self.plotter.render()
+
+    def set_ghost(self, enabled: bool, *, render: bool = True) -> None:
+        """Show or hide the fading poses of earlier frames (no actor is added or removed)."""
+        self.ghost = bool(enabled)
+        for p, person in enumerate(self.persons):
+            if person.ghost_actors is None:
+                if not self.ghost:
+                    continue
+                self._add_ghosts(p, person)
+            for actor in person.ghost_actors:
+                actor.SetVisibility(self.ghost)
+            self._update_extras(p, person)
         if render:
             self.plotter.render()
 

@@ -7,10 +7,12 @@ and one frame counter, so the two sides always show the same moment (a shorter s
 its last pose). The view is one `QtInteractor` with two renderers whose fixed-preset
 cameras are linked (`viewers.side_by_side.SideBySideScene`).
 
-Real clips come from the embedded synthetic data set, exactly as training sees it: clip
-``index`` of action ``a`` is `core.data.synthetic.synthesize` with the data set's random
-stream ``(seed 0, label, index)``. Both sides are centred on the ground for the shared
-camera.
+Real clips come from the embedded synthetic data set by default, exactly as training sees
+it: clip ``index`` of action ``a`` is `core.data.synthetic.synthesize` with the data set's
+random stream ``(seed 0, label, index)``. A prepared cache folder (``main.py prepare``;
+``DIR`` or ``DIR:SPLIT``) can be opened instead: its clips are browsed by action
+(`core.data.cache.load_cache_motions`), clip ``index`` being the index-th clip of the action
+in the split. Both sides are centred on the ground for the shared camera.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from app.panels.playback import PlaybackBar
 from app.playback import PlaybackClock
 from app.settings import LabSettings
 from app.state import MAX_SEED, AppState, Clip
+from core.data.cache import load_cache_motions, read_manifest, resolve_cache_spec
 from core.data.dataset import SYNTHETIC_CLIPS_PER_ACTION
 from core.data.synthetic import actions_for, synthesize
 from core.motion import Motion
@@ -50,6 +53,7 @@ os.environ.setdefault("QT_API", "pyside6")
 from pyvistaqt import QtInteractor  # noqa: E402
 
 OPEN_ITEM = "__open__"
+SYNTHETIC = "synthetic"
 DEBOUNCE_MS = 40
 DATA_SEED = 0  # the seed of the default data set (`load_dataset("synthetic", P)`)
 
@@ -75,6 +79,44 @@ def real_clip(action: str, persons: int, index: int, seed: int = DATA_SEED) -> M
     return motion
 
 
+class CacheClips:
+    """The clips of one prepared cache split, by action (``by_action[a]``: its Motions in
+    cache order)."""
+
+    def __init__(self, spec: str) -> None:
+        """Raises `core.data.cache.CacheError` (a ValueError) for anything but a cache."""
+        resolved = resolve_cache_spec(spec)
+        if resolved is None:
+            raise ValueError(f"{spec}: no such folder")
+        folder, split = resolved
+        manifest = read_manifest(folder)
+        motions = load_cache_motions(folder, split)
+        self.spec = spec
+        self.name = str(manifest.get("name") or folder.name)
+        self.split = motions[0].metadata["split"] if motions else (split or "")
+        self.persons = int(manifest["persons"])
+        self.by_action: dict[str, list[Motion]] = {}
+        for motion in motions:
+            self.by_action.setdefault(motion.action, []).append(motion)
+        if not self.by_action:
+            raise ValueError(f"{spec}: the cache split {self.split!r} holds no clips")
+
+    @property
+    def actions(self) -> list[str]:
+        return sorted(self.by_action)
+
+    def clip(self, action: str, index: int) -> Motion:
+        clips = self.by_action.get(action)
+        if not clips:
+            raise ValueError(
+                f"the data set {self.name} has no clips of {action!r}; "
+                f"it has: {', '.join(self.actions)}"
+            )
+        if not 0 <= index < len(clips):
+            raise ValueError(f"clip index must be 0..{len(clips) - 1}, got {index}")
+        return clips[index]
+
+
 class CompareView(QWidget):
     """Two renderers in one `QtInteractor`, drawing ``state.clip.samples`` side by side at
     ``state.frame``. ``drawn`` is emitted after a new pair was rendered."""
@@ -92,6 +134,8 @@ class CompareView(QWidget):
         layout.addWidget(self.plotter)
         self.scene: SideBySideScene | None = None
         self.camera_preset = "front"
+        self.trails = False
+        self.ghost = False
         state.clip_changed.connect(self.show_clip)
         state.frame_changed.connect(self.show_frame)
 
@@ -102,6 +146,9 @@ class CompareView(QWidget):
             self.scene = SideBySideScene(
                 self.plotter, clip.samples, titles=titles, camera=self.camera_preset
             )
+            for scene in self.scene.scenes:
+                scene.set_trails(self.trails, render=False)
+                scene.set_ghost(self.ghost, render=False)
             self.scene.set_frame(frame, render=self.isVisible())
         else:
             self.scene.set_motions(clip.samples, titles=titles, render=False)
@@ -117,6 +164,21 @@ class CompareView(QWidget):
         if self.scene is not None:
             self.scene.set_camera(preset, render=self.isVisible())
 
+    def set_trails(self, enabled: bool) -> None:
+        self.trails = bool(enabled)
+        self._apply(lambda scene: scene.set_trails(self.trails, render=False))
+
+    def set_ghost(self, enabled: bool) -> None:
+        self.ghost = bool(enabled)
+        self._apply(lambda scene: scene.set_ghost(self.ghost, render=False))
+
+    def _apply(self, change) -> None:
+        if self.scene is not None:
+            for scene in self.scene.scenes:
+                change(scene)
+            if self.isVisible():
+                self.plotter.render()
+
     def close_plotter(self) -> None:
         self.plotter.close()
 
@@ -130,6 +192,8 @@ class ComparePanel(QWidget):
         settings: recent model files (offered as model choices).
         report_error: failures (a model that does not load, an action a model lacks).
         ask_model_path: a model file chosen by the user (default: a `QFileDialog`).
+        ask_dataset_folder: a prepared cache folder chosen by the user (default: a
+            `QFileDialog`); the real side browses it instead of the synthetic data set.
         manual_clock: playback only through ``clock.advance(ms)`` (tests).
     """
 
@@ -139,6 +203,7 @@ class ComparePanel(QWidget):
         settings: LabSettings,
         report_error: ErrorReporter,
         ask_model_path: Callable[[], str | None] | None = None,
+        ask_dataset_folder: Callable[[], str | None] | None = None,
         *,
         manual_clock: bool = False,
         parent: QWidget | None = None,
@@ -148,6 +213,9 @@ class ComparePanel(QWidget):
         self.settings = settings
         self.report_error = report_error
         self.ask_model_path = ask_model_path or self._ask_model_path
+        self.ask_dataset_folder = ask_dataset_folder or self._ask_dataset_folder
+        self.dataset: CacheClips | None = None  # None: the synthetic data set
+        self._built = False
         self.state = AppState(self)
         self.clock = PlaybackClock(self.state, self, manual=manual_clock)
         self._samplers: dict[str, MotionSampler] = {}
@@ -172,6 +240,8 @@ class ComparePanel(QWidget):
         column.addLayout(row, stretch=1)
         column.addWidget(self.playback_bar)
         self._show_models()
+        self._show_datasets()
+        self._built = True
         self._show_actions()
 
     # --- building -----------------------------------------------------------------------
@@ -199,10 +269,14 @@ class ComparePanel(QWidget):
         form.addRow("Seed", self.seed_spin)
         layout.addWidget(box)
 
-        data = QGroupBox("Data set (synthetic)", column)
+        data = self.data_box = QGroupBox("Data set (synthetic)", column)
         data_form = QVBoxLayout(data)
+        self.dataset_box = QComboBox(data)
+        self.dataset_box.setToolTip("The real clips: the synthetic data set or a prepared cache")
+        self.dataset_box.activated.connect(self._on_dataset_chosen)
+        data_form.addWidget(self.dataset_box)
         self.action_list = QListWidget(data)
-        self.action_list.currentTextChanged.connect(self.schedule)
+        self.action_list.currentTextChanged.connect(self._on_action)
         self.clip_spin = QSpinBox(data)
         self.clip_spin.setRange(0, SYNTHETIC_CLIPS_PER_ACTION - 1)
         self.clip_spin.setToolTip("Which real clip of the action (the data set's clip index)")
@@ -242,7 +316,10 @@ class ComparePanel(QWidget):
     def _on_mode(self, *_args) -> None:
         real = self.mode == CompareMode.REAL
         self.clip_spin.setEnabled(real)
+        self.dataset_box.setEnabled(real)
         self.model_b_box.setEnabled(not real)
+        if self._built:
+            self._show_actions()
         self.schedule()
 
     def sampler(self, side: str) -> MotionSampler:
@@ -313,20 +390,109 @@ class ComparePanel(QWidget):
                 box.addItem("Open…", OPEN_ITEM)
                 box.setCurrentIndex(max(box.findData(self.sources[side]), 0))
 
+    # --- the data set -------------------------------------------------------------------
+
+    def set_dataset(self, spec: str) -> bool:
+        """Browse ``spec`` (``"synthetic"``, a cache ``DIR`` or ``DIR:SPLIT``) on the real
+        side; a failure is reported and the current data set stays."""
+        if spec == SYNTHETIC:
+            self.dataset = None
+        else:
+            try:
+                dataset = CacheClips(spec)
+                persons = self.sampler("a").persons
+            except (ValueError, OSError, ModelLoadError) as exc:
+                self.report_error("Could not open the data set", str(exc))
+                self._show_datasets()
+                return False
+            if dataset.persons != persons:
+                self.report_error(
+                    "Could not open the data set",
+                    f"{spec}: the cache holds {dataset.persons}-person clips, model A makes "
+                    f"{persons}-person motions",
+                )
+                self._show_datasets()
+                return False
+            self.dataset = dataset
+            self.settings.dataset_folder = spec
+        self._show_datasets()
+        self._show_actions()
+        self.schedule()
+        return True
+
+    def _on_dataset_chosen(self, index: int) -> None:
+        spec = self.dataset_box.itemData(index)
+        if spec == OPEN_ITEM:
+            folder = self.ask_dataset_folder()
+            if folder:
+                self.set_dataset(folder)
+            else:
+                self._show_datasets()
+        elif spec and spec != self.dataset_spec:
+            self.set_dataset(spec)
+
+    @property
+    def dataset_spec(self) -> str:
+        return self.dataset.spec if self.dataset is not None else SYNTHETIC
+
+    def _ask_dataset_folder(self) -> str | None:
+        folder = QFileDialog.getExistingDirectory(
+            self, "Open a prepared data set cache", self.settings.dataset_folder
+        )
+        return folder or None
+
+    def _show_datasets(self) -> None:
+        specs = [SYNTHETIC]
+        for spec in (self.dataset_spec, self.settings.dataset_folder):
+            if spec and spec not in specs:
+                specs.append(spec)
+        with QSignalBlocker(self.dataset_box):
+            self.dataset_box.clear()
+            for spec in specs:
+                text = "Synthetic" if spec == SYNTHETIC else os.path.basename(spec.rstrip("/"))
+                self.dataset_box.addItem(text, spec)
+                self.dataset_box.setItemData(
+                    self.dataset_box.count() - 1, spec, Qt.ItemDataRole.ToolTipRole
+                )
+            self.dataset_box.insertSeparator(self.dataset_box.count())
+            self.dataset_box.addItem("Open cache folder…", OPEN_ITEM)
+            self.dataset_box.setCurrentIndex(self.dataset_box.findData(self.dataset_spec))
+        if self.dataset is None:
+            self.data_box.setTitle("Data set (synthetic)")
+        else:
+            self.data_box.setTitle(f"Data set ({self.dataset.name}:{self.dataset.split})")
+
+    def _show_clip_range(self) -> None:
+        if self.dataset is None:
+            count = SYNTHETIC_CLIPS_PER_ACTION
+        else:
+            count = len(self.dataset.by_action.get(self.action, ())) or 1
+        self.clip_spin.setRange(0, count - 1)
+        self.clip_spin.setSuffix(f" of {count}")
+
     def _show_actions(self) -> None:
         try:
             names = self.sampler("a").class_names
         except ModelLoadError as exc:
             self.report_error("Could not load the model", str(exc))
             names = ()
+        if self.dataset is not None and self.mode == CompareMode.REAL:
+            # Browse the cache by action; those model A cannot make are listed, too (the
+            # comparison then says so).
+            names = self.dataset.actions
         current = self.action or self.main_state.action
         with QSignalBlocker(self.action_list):
             self.action_list.clear()
             self.action_list.addItems(list(names))
             matches = self.action_list.findItems(current, Qt.MatchFlag.MatchExactly)
             self.action_list.setCurrentItem(matches[0] if matches else self.action_list.item(0))
+        self._show_clip_range()
 
     # --- the pair -----------------------------------------------------------------------
+
+    def _on_action(self, *_args) -> None:
+        self._show_clip_range()
+        self.schedule()
 
     def schedule(self, *_args) -> None:
         self._debounce.start()
@@ -342,9 +508,19 @@ class ComparePanel(QWidget):
         title_a = f"{display_name(self.sources['a'])} · seed {seed}"
         if self.mode == CompareMode.REAL:
             index = self.clip_spin.value()
-            real = real_clip(action, model_a.persons, index)
+            if self.dataset is None:
+                real = real_clip(action, model_a.persons, index)
+                label = f"real · clip {index}"
+            else:
+                if self.dataset.persons != model_a.persons:
+                    raise ValueError(
+                        f"the data set holds {self.dataset.persons}-person clips, model A "
+                        f"makes {model_a.persons}-person motions"
+                    )
+                real = self.dataset.clip(action, index)
+                label = f"real · {self.dataset.name} · {real.metadata.get('name', index)}"
             return (centred(real), centred(generated)), (
-                f"real · clip {index}",
+                label,
                 f"generated · {title_a}",
             )
         model_b = self.sampler("b")
