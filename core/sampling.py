@@ -144,7 +144,7 @@ class MotionSampler:
         draws = [prior.sample(1, torch.Generator().manual_seed(int(s)), persons) for s in seeds]
         return torch.cat(draws)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def decode(self, z: torch.Tensor, labels: torch.Tensor) -> np.ndarray:
         """Generator output → joints ``(n, P, T, J, 3)`` float32, feet on the ground."""
         out = self.generator(z, labels)
