@@ -117,6 +117,17 @@ def processor_name(device: torch.device) -> dict[str, str]:
     return {"cpu": platform.processor() or platform.machine()}
 
 
+def machine_facts(device: torch.device) -> dict[str, str | int]:
+    """What a figure was measured on: device, threads, torch and Python versions, processor."""
+    return {
+        "device": str(device),
+        "threads": torch.get_num_threads(),
+        "torch": torch.__version__,
+        "python": sys.version.split()[0],
+        **processor_name(device),
+    }
+
+
 def synchronize(device: torch.device) -> None:
     if device.type == "cuda":
         torch.cuda.synchronize(device)

@@ -19,7 +19,6 @@ ntu2p"``): speed does not depend on the weights. The last line of stdout is one 
 from __future__ import annotations
 
 import argparse
-import sys
 
 import numpy as np
 import torch
@@ -29,7 +28,7 @@ from bench.common import (
     FPS,
     emit,
     log,
-    processor_name,
+    machine_facts,
     rest_bone_lengths,
     set_threads,
     summary,
@@ -168,11 +167,7 @@ def main(argv: list[str] | None = None) -> dict:
         "samples_per_s_batch256_with_latents": round(
             args.batch / ((many["median"] + latents_ms) / 1000.0), 1
         ),
-        "device": str(device),
-        "threads": torch.get_num_threads(),
-        "torch": torch.__version__,
-        "python": sys.version.split()[0],
-        **processor_name(device),
+        **machine_facts(device),
     }
     emit(result)
     return result

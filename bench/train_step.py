@@ -14,7 +14,6 @@ median over the measured iterations).
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 
 import torch
@@ -23,7 +22,7 @@ from bench.common import (
     CONFIGS,
     emit,
     log,
-    processor_name,
+    machine_facts,
     random_dataset,
     set_threads,
     summary,
@@ -101,11 +100,7 @@ def main(argv: list[str] | None = None) -> dict:
         "g_params": g_params,
         "d_params": d_params,
         "bf16": args.bf16,
-        "device": str(device),
-        "threads": torch.get_num_threads(),
-        "torch": torch.__version__,
-        "python": sys.version.split()[0],
-        **processor_name(device),
+        **machine_facts(device),
     }
     emit(result)
     return result

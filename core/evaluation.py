@@ -70,34 +70,33 @@ def _differences(a_skel, a_classes, a_persons, b_skel, b_classes, b_persons) -> 
     return diffs
 
 
-def check_compatible(sampler, recognizer: TrainedRecognizer) -> None:
-    """Refuse a recogniser that does not fit the generator (skeleton, classes, persons)."""
+def _refuse_mismatch(subject: str, description: str, skeleton, class_names, persons, sampler):
+    """Raise `EvaluationError` when (skeleton, classes, persons) differ from the generator's."""
     diffs = _differences(
-        recognizer.skeleton, recognizer.class_names, recognizer.persons,
-        sampler.skeleton, sampler.class_names, sampler.persons,
-    )  # fmt: skip
+        skeleton, class_names, persons, sampler.skeleton, sampler.class_names, sampler.persons
+    )
     if diffs:
         raise EvaluationError(
-            f"recogniser {recognizer.source or '(in memory)'} "
-            f"({recognizer.describe()}) does not match the generator "
+            f"{subject} ({description}) does not match the generator "
             f"{getattr(sampler, 'source', '') or '(in memory)'} "
             f"({_describe(sampler.skeleton, sampler.class_names, sampler.persons)}): "
             + "; ".join(diffs)
         )
 
 
-def _check_real(sampler, real: MotionDataset) -> None:
-    diffs = _differences(
-        real.skeleton, real.class_names, real.persons,
-        sampler.skeleton, sampler.class_names, sampler.persons,
+def check_compatible(sampler, recognizer: TrainedRecognizer) -> None:
+    """Refuse a recogniser that does not fit the generator (skeleton, classes, persons)."""
+    _refuse_mismatch(
+        f"recogniser {recognizer.source or '(in memory)'}", recognizer.describe(),
+        recognizer.skeleton, recognizer.class_names, recognizer.persons, sampler,
     )  # fmt: skip
-    if diffs:
-        raise EvaluationError(
-            f"real data {real.name!r} ({_describe(real.skeleton, real.class_names, real.persons)}) "
-            f"does not match the generator {getattr(sampler, 'source', '') or '(in memory)'} "
-            f"({_describe(sampler.skeleton, sampler.class_names, sampler.persons)}): "
-            + "; ".join(diffs)
-        )
+
+
+def _check_real(sampler, real: MotionDataset) -> None:
+    _refuse_mismatch(
+        f"real data {real.name!r}", _describe(real.skeleton, real.class_names, real.persons),
+        real.skeleton, real.class_names, real.persons, sampler,
+    )  # fmt: skip
 
 
 def _check_single(single: TrainedRecognizer, sampler) -> None:

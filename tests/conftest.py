@@ -6,6 +6,7 @@ import os
 import sys
 
 import pytest
+import torch
 
 # Without a display (no `xvfb-run`, no desktop session) Qt would abort on the xcb plugin:
 # fall back to Qt's offscreen platform. A DISPLAY set by xvfb-run or a desktop wins, and
@@ -27,3 +28,25 @@ from core.motion import Motion  # noqa: E402
 def walking() -> Motion:
     """Two NTU-25 persons walking for 30 frames at 30 fps."""
     return walking_motion(persons=2, frames=30)
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """Small model work: extra intra-op threads only fight over the shared test machine.
+
+    Opt in per module with ``pytest.mark.usefixtures("one_torch_thread")``.
+    """
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture
+def plotter():
+    """An off-screen 320×240 pyvista plotter, closed after the test."""
+    import pyvista as pv
+
+    p = pv.Plotter(off_screen=True, window_size=(320, 240))
+    yield p
+    p.close()

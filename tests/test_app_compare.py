@@ -9,7 +9,6 @@ import imageio_ffmpeg
 import numpy as np
 import pytest
 import shiboken6
-import torch
 from PIL import Image
 from PySide6.QtCore import QCoreApplication, QEvent
 from PySide6.QtWidgets import QApplication
@@ -27,18 +26,10 @@ from core.skeleton import NTU25
 from viewers.side_by_side import centred
 from viewers.video import VideoSettings
 
-pytestmark = pytest.mark.gui
+pytestmark = [pytest.mark.gui, pytest.mark.usefixtures("one_torch_thread")]
 
 PERSONS = 2
 ACTION = "hug"
-
-
-@pytest.fixture(scope="module", autouse=True)
-def one_torch_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="module")

@@ -4,19 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import pyvista as pv
 from motions import walking_motion
 
 from viewers.skeleton_scene import PERSON_COLOURS, SkeletonScene, side_colours
 
 pytestmark = pytest.mark.gui
-
-
-@pytest.fixture
-def plotter():
-    p = pv.Plotter(off_screen=True, window_size=(320, 240))
-    yield p
-    p.close()
 
 
 def test_same_layout_updates_meshes_in_place(plotter, walking) -> None:

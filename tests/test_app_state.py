@@ -26,16 +26,7 @@ from app.state import AppState, Clip, LoopMode
 from core.motion import Motion
 from core.prior import LengthScaleSpectrum
 
-pytestmark = pytest.mark.gui
-
-
-@pytest.fixture(scope="module", autouse=True)
-def one_torch_thread():
-    """Small sampling work: extra intra-op threads only fight over the shared test machine."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = [pytest.mark.gui, pytest.mark.usefixtures("one_torch_thread")]
 
 
 @pytest.fixture(scope="module")

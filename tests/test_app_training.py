@@ -11,7 +11,6 @@ import json
 
 import pytest
 import shiboken6
-import torch
 from PySide6.QtCore import QCoreApplication, QEvent
 from PySide6.QtWidgets import QApplication
 from toy_data import SMALL_D_WIDTHS, small_generator_config, toy_dataset
@@ -23,17 +22,9 @@ from app.training import TrainingController, TrainingRequest, TrainingStatus, ra
 from core.sampling import MotionSampler
 from core.training import Trainer
 
-pytestmark = pytest.mark.gui
+pytestmark = [pytest.mark.gui, pytest.mark.usefixtures("one_torch_thread")]
 
 WAIT_MS = 20000
-
-
-@pytest.fixture(scope="module", autouse=True)
-def one_torch_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,6 @@ import shutil
 import numpy as np
 import pytest
 import shiboken6
-import torch
 from PySide6.QtCore import QCoreApplication, QEvent, Qt
 from PySide6.QtGui import QGuiApplication
 from PySide6.QtWidgets import QApplication
@@ -25,22 +24,12 @@ from app.state import AppState, LoopMode
 from core.motion import Motion
 from core.sampling import DEFAULT_MODELS
 
-pytestmark = pytest.mark.gui
+pytestmark = [pytest.mark.gui, pytest.mark.usefixtures("one_torch_thread")]
 
 
 def _has_gl_display() -> bool:
     """Qt's offscreen platform cannot host the QOpenGLWidget viewport (it stays blank)."""
     return QGuiApplication.platformName() not in ("offscreen", "minimal")
-
-
-@pytest.fixture(scope="module", autouse=True)
-def one_torch_thread():
-    """Sampling one clip is small work: extra intra-op threads only fight over the cores (the
-    test machine is shared) and make each test seconds slower."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="module")

@@ -33,13 +33,7 @@ from core.skeleton import NTU25, SMPL24, adjacency_from_edges
 TINY = dict(widths=(16, 32), strides=(1, 2), batch_size=32)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    """The machine is shared: one intra-op thread keeps these tiny models fast and polite."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")

@@ -4,18 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import pyvista as pv
 
 from viewers.skeleton_scene import CAMERA_PRESETS, PERSON_COLOURS, SkeletonScene, side_colours
 
 pytestmark = pytest.mark.gui
-
-
-@pytest.fixture
-def plotter():
-    p = pv.Plotter(off_screen=True, window_size=(320, 240))
-    yield p
-    p.close()
 
 
 def test_actors_are_built_once_and_points_follow_the_frame(plotter, walking) -> None:

@@ -11,13 +11,6 @@ from viewers.skeleton_scene import GHOST_OPACITIES, GHOST_STEPS, SkeletonScene
 pytestmark = pytest.mark.gui
 
 
-@pytest.fixture
-def plotter():
-    p = pv.Plotter(off_screen=True, window_size=(320, 240))
-    yield p
-    p.close()
-
-
 def test_trail_points_are_the_roots_so_far(plotter, walking) -> None:
     scene = SkeletonScene(plotter, walking, trails=True)
     actors = dict(plotter.renderer.actors)

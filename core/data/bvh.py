@@ -420,30 +420,28 @@ def _parse_motion(source: str, text: str, pos: int, line: int, channels: int):
         raise BVHError(f"{source}: line {line}: expected nothing after MOTION, found "
                        f"{rest.strip()[:40]!r}")  # fmt: skip
     p = len(text) + 1 if rest_end < 0 else rest_end + 1
-    s, n, p = next_line(p, line + 1)
-    m = _FRAMES_RE.match(s)
-    if not m:
-        found = repr(s.strip()[:40]) if s.strip() else "end of file"
-        raise BVHError(f"{source}: line {n}: expected 'Frames: <count>', found {found}")
-    try:
-        frames = int(m.group(1))
-    except ValueError:
-        frames = -1
-    if frames < 0:
-        raise BVHError(f"{source}: line {n}: expected a frame count (integer ≥ 0) after "
-                       f"'Frames:', found {m.group(1)[:40]!r}")  # fmt: skip
-    s, n, p = next_line(p, n + 1)
-    m = _FRAME_TIME_RE.match(s)
-    if not m:
-        found = repr(s.strip()[:40]) if s.strip() else "end of file"
-        raise BVHError(f"{source}: line {n}: expected 'Frame Time: <seconds>', found {found}")
-    try:
-        frame_time = float(m.group(1))
-    except ValueError:
-        frame_time = float("nan")
-    if not (math.isfinite(frame_time) and frame_time > 0):
-        raise BVHError(f"{source}: line {n}: expected a positive frame time in seconds after "
-                       f"'Frame Time:', found {m.group(1)[:40]!r}")  # fmt: skip
+
+    def header_value(p: int, n: int, pattern, label: str, slot: str, parse, valid, expected):
+        """Parse one ``Label: value`` line; returns (value, line number, end position)."""
+        s, n, p = next_line(p, n)
+        m = pattern.match(s)
+        if not m:
+            found = repr(s.strip()[:40]) if s.strip() else "end of file"
+            raise BVHError(f"{source}: line {n}: expected '{label} <{slot}>', found {found}")
+        try:
+            value = parse(m.group(1))
+        except ValueError:
+            value = None
+        if value is None or not valid(value):
+            raise BVHError(f"{source}: line {n}: expected {expected} after '{label}', found "
+                           f"{m.group(1)[:40]!r}")  # fmt: skip
+        return value, n, p
+
+    frames, n, p = header_value(p, line + 1, _FRAMES_RE, "Frames:", "count", int, lambda v: v >= 0,
+                                "a frame count (integer ≥ 0)")  # fmt: skip
+    frame_time, n, p = header_value(p, n + 1, _FRAME_TIME_RE, "Frame Time:", "seconds", float,
+                                    lambda v: math.isfinite(v) and v > 0,
+                                    "a positive frame time in seconds")  # fmt: skip
     data_line = n + 1
     data = text[p:] if p <= len(text) else ""
     return frames, frame_time, _parse_data(source, data, data_line, frames, channels)
