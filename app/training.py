@@ -272,7 +272,6 @@ class TrainingController(QObject):
         worker = _Worker(self.factory, request)
         worker.moveToThread(thread)
         thread.started.connect(worker.run)
-        thread.finished.connect(worker.deleteLater)
         worker.progress.connect(self._on_progress)
         worker.started_at.connect(self._on_started)
         worker.saved.connect(self.saved)
@@ -343,12 +342,15 @@ class TrainingController(QObject):
         self.finished.emit(iteration, checkpointed)
 
     def _cleanup(self) -> None:
-        thread = self._thread  # the worker is deleted on its thread as that thread finishes
-        self._thread = self._worker = None
+        # The worker is owned by Python: it is released only after its thread has ended, so
+        # it is never deleted while that thread still runs its slots (a race that crashed).
+        thread, worker = self._thread, self._worker
         if thread is not None:
             thread.quit()
             thread.wait()
             thread.deleteLater()
+        self._thread = self._worker = None
+        del worker
         self._set_status(TrainingStatus.IDLE)
 
 
