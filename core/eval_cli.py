@@ -23,7 +23,12 @@ def add_evaluation_subcommands(sub: argparse._SubParsersAction) -> None:
     t = sub.add_parser(
         "train-recognizer", help="train the ST-GCN recogniser used by 'evaluate' on real data"
     )
-    t.add_argument("--data", default="synthetic", help="'synthetic' (train seed 0, test seed 1)")
+    t.add_argument(
+        "--data",
+        default="synthetic",
+        help="'synthetic' (train seed 0, test seed 1) or a prepared cache folder with 'train' "
+        "and 'test' splits",
+    )
     t.add_argument("--persons", type=int, default=1)
     t.add_argument(
         "--out",
@@ -35,6 +40,9 @@ def add_evaluation_subcommands(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--sqrt-class-sampling", action="store_true")
     t.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1 ...")
+    t.add_argument(
+        "--bf16", action="store_true", help="bf16 autocast in training (evaluation stays fp32)"
+    )
     t.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     t.set_defaults(func=cmd_train_recognizer)
 
@@ -51,12 +59,16 @@ def add_evaluation_subcommands(sub: argparse._SubParsersAction) -> None:
         help="for FID^a: a 1-person recogniser, 'default', 'none', or 'auto' (the default one "
         "when the generator has several persons and it exists)",
     )
-    e.add_argument("--data", default="synthetic", help="'synthetic'")
+    e.add_argument(
+        "--data",
+        default="synthetic",
+        help="'synthetic' or a prepared cache folder (its --real split gives the real windows)",
+    )
     e.add_argument(
         "--real",
         choices=("test", "train"),
         default="test",
-        help="which synthetic split gives the real windows (default: the held-out one)",
+        help="which split gives the real windows (default: the held-out one)",
     )
     e.add_argument("--persons", type=int, default=None, help="persons (selects the default model)")
     e.add_argument("--per-class", type=int, default=100)
@@ -77,18 +89,40 @@ def _check_writable_folder(folder: Path, what: Path) -> None:
 
 
 def _real_datasets(data: str, persons: int, split: str | None = None):
-    """(train, test) for ``split=None``, else the one split ("train" or "test")."""
-    from core.data.dataset import synthetic_dataset
+    """(train, test) for ``split=None``, else the one split ("train" or "test").
+
+    ``data`` is ``synthetic`` (train seed 0, held-out test seed 1) or a cache folder written
+    by ``main.py prepare`` with a ``train`` and a ``test`` split.
+    """
+    from core.data.cache import read_manifest, resolve_cache_spec
+    from core.data.dataset import load_dataset, synthetic_dataset
     from core.recognition import synthetic_split
 
-    if data != "synthetic":
+    if data == "synthetic":
+        if split is None:
+            return synthetic_split(persons)
+        return synthetic_dataset(persons, seed=1 if split == "test" else 0)
+    cache = resolve_cache_spec(data)
+    if cache is None:
         raise EvaluationUsageError(
-            f"unknown dataset {data!r}; available: 'synthetic' (prepared caches come with the "
-            "data loaders)"
+            f"unknown dataset {data!r}; expected 'synthetic' or a cache folder written by "
+            "'main.py prepare'"
         )
-    if split is None:
-        return synthetic_split(persons)
-    return synthetic_dataset(persons, seed=1 if split == "test" else 0)
+    folder, named = cache
+    if named is not None:
+        raise EvaluationUsageError(
+            f"{data}: give the cache folder alone; its 'train' and 'test' splits are used"
+        )
+    splits = read_manifest(folder)["splits"]
+    wanted = ("train", "test") if split is None else (split,)
+    for name in wanted:
+        if name not in splits:
+            raise EvaluationUsageError(
+                f"{folder}: the cache has no {name!r} split (it has {', '.join(sorted(splits))}); "
+                "prepare it with a held-out split (for BVH: --test-pattern)"
+            )
+    loaded = [load_dataset(f"{folder}:{name}", persons) for name in wanted]
+    return tuple(loaded) if split is None else loaded[0]
 
 
 def _resolve_recognizer(spec: str, persons: int):
@@ -130,6 +164,7 @@ def cmd_train_recognizer(args: argparse.Namespace) -> int:
         seed=args.seed,
         sqrt_class_sampling=args.sqrt_class_sampling,
         device=args.device,
+        bf16=args.bf16,
     )
     report = train_recognizer(train, test, out, config, progress=True)
     path = recognizer_output_path(out, train)

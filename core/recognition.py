@@ -77,6 +77,7 @@ class RecognitionConfig:
     temporal_kernel: int = 9
     dropout: float = 0.5
     device: str = "cpu"
+    bf16: bool = False  # bf16 autocast for the training passes (evaluation stays float32)
 
     def __post_init__(self) -> None:
         self.milestones = tuple(int(m) for m in self.milestones)
@@ -295,8 +296,9 @@ def train_recognizer(
             for _ in range(per_epoch):
                 x, y = sampler.sample(config.batch_size)
                 x, y = x.to(device), y.to(device)
-                logits = model(x)
-                loss = F.cross_entropy(logits, y)
+                with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
+                    logits = model(x)
+                loss = F.cross_entropy(logits.float(), y)
                 if not torch.isfinite(loss):
                     raise RuntimeError(
                         f"recogniser training diverged at epoch {epoch} (loss {loss.item()}); "

@@ -635,3 +635,23 @@ def test_missing_list_parsing(tmp_path):
     f.write_text("S001C002P005R002A008\nnot a name\n")
     with pytest.raises(NTUError, match="line 2"):
         read_missing_list(f)
+
+
+def test_prepare_bvh_holds_out_a_test_pattern_and_drops_rare_actions(tmp_path):
+    rows = "\n".join(f"0 90 {i} 0 0 0 {5 * i} 0 0 0 0 0" for i in range(3))
+    names = [f"dataset-1_walk_{s}_001.bvh" for s in ("normal", "happy", "old")]
+    names += ["dataset-1_run_normal_001.bvh", "dataset-1_run_happy_001.bvh"]
+    names += ["dataset-1_kick_normal_001.bvh"]
+    for name in names:
+        (tmp_path / name).write_text(BVH.format(rows=rows))
+    result = prepare("bvh", tmp_path, tmp_path / "c", progress=False,
+                     test_pattern="_(happy)_", min_clips=2)  # fmt: skip
+    assert [Path(s.path).name for s in result.skipped] == ["dataset-1_kick_normal_001.bvh"]
+    assert "fewer than --min-clips 2" in result.skipped[0].reason
+    train, test = load_cache(tmp_path / "c", "train"), load_cache(tmp_path / "c", "test")
+    assert train.class_names == test.class_names == ("run", "walk")
+    assert sorted(train.labels.tolist()) == [0, 1, 1] and sorted(test.labels.tolist()) == [0, 1]
+    manifest = read_manifest(tmp_path / "c")
+    assert manifest["options"]["test_pattern"] == "_(happy)_"
+    with pytest.raises(PrepareError, match="--test-pattern"):
+        prepare("bvh", tmp_path, tmp_path / "d", progress=False, test_pattern="(")

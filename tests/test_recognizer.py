@@ -305,3 +305,44 @@ def test_cli_train_recognizer_writes_the_default_named_files(monkeypatch, split,
     monkeypatch.undo()
     assert run_subcommand(args) == 2
     assert "unknown dataset 'ntu'" in capsys.readouterr().err
+
+
+def _synthetic_cache(folder, splits=("train", "test")):
+    """A prepared cache of 2 synthetic clips per action, alternating over ``splits``."""
+    from core.data.cache import CacheWriter
+    from core.data.prepare import limb_clip
+    from core.data.synthetic import synthetic_clips
+
+    motions, labels, names = synthetic_clips(1, 2, 0)
+    with CacheWriter(folder, dataset="test", name="tiny", skeleton=NTU25,
+                     representation="limbs", persons=1, fps=30.0) as writer:  # fmt: skip
+        for i, (motion, label) in enumerate(zip(motions, labels, strict=True)):
+            writer.add(limb_clip(motion, f"c{i}", splits[i % len(splits)], names[label]))
+        writer.commit()
+    return motions, labels, names
+
+
+def test_real_data_from_a_prepared_cache_uses_its_train_and_test_splits(tmp_path):
+    motions, labels, names = _synthetic_cache(tmp_path / "c")
+    train, test = eval_cli._real_datasets(str(tmp_path / "c"), 1)
+    assert train.class_names == test.class_names == tuple(sorted(names))  # the cache sorts
+    assert [train.class_names[i] for i in train.labels] == [names[i] for i in labels[0::2]]
+    assert [test.class_names[i] for i in test.labels] == [names[i] for i in labels[1::2]]
+    assert len(eval_cli._real_datasets(str(tmp_path / "c"), 1, "test")) == len(test)
+    _synthetic_cache(tmp_path / "only", splits=("train",))
+    with pytest.raises(eval_cli.EvaluationUsageError, match="no 'test' split .*--test-pattern"):
+        eval_cli._real_datasets(str(tmp_path / "only"), 1)
+    with pytest.raises(eval_cli.EvaluationUsageError, match="give the cache folder alone"):
+        eval_cli._real_datasets(f"{tmp_path / 'c'}:train", 1)
+
+
+def test_bf16_training_learns_and_is_recorded(split, tmp_path):
+    train, test = split
+    config = RecognitionConfig(
+        epochs=6, iterations_per_epoch=8, milestones=(5,), dropout=0.0, seed=0, bf16=True, **TINY
+    )
+    report = train_recognizer(train, test, tmp_path, config)
+    losses = [e["loss"] for e in report["log"]]
+    assert all(np.isfinite(losses)) and losses[-1] < 0.5 * losses[0]
+    assert report["training"]["bf16"] is True
+    assert report["test_accuracy"] > 1.5 / len(train.class_names)  # well above chance

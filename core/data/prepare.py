@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
@@ -364,9 +365,19 @@ def _bvh_labeler(labels: str):
 
 
 def bvh_adapter(source: Path, persons: int | None, split: str | None, *, labels: str = "filename",
-                fps: float | None = None, unit_scale: float | None = None, **_) -> Adapter:  # fmt: skip
+                fps: float | None = None, unit_scale: float | None = None,
+                test_pattern: str | None = None, min_clips: int = 1, **_) -> Adapter:  # fmt: skip
+    """One clip per file; ``test_pattern`` (a regex searched in the file name) picks the
+    files of the ``test`` split, the others go to ``split`` (default ``train``); actions with
+    fewer than ``min_clips`` files are skipped (long tails a recogniser cannot hold out)."""
     from core.data.bvh import load_bvh_folder
 
+    test_re = None
+    if test_pattern:
+        try:
+            test_re = re.compile(test_pattern)
+        except re.error as exc:
+            raise PrepareError(f"--test-pattern {test_pattern!r}: not a regex ({exc})") from exc
     if persons not in (None, 1):
         raise PrepareError("bvh: one person per file; --persons must be 1")
     if not source.is_dir():
@@ -396,6 +407,7 @@ def bvh_adapter(source: Path, persons: int | None, split: str | None, *, labels:
         rig = (
             first if first.name in BUILTIN_SKELETONS else replace(first, name=f"bvh-{source.name}")
         )
+        counts = np.bincount(np.asarray(label_ids, dtype=np.int64), minlength=len(class_names))
         rates = [m.fps for m in motions]
         info.update(skeleton=rig, fps=max(set(rates), key=rates.count))
         for m, label, key in zip(motions, label_ids, keys, strict=True):
@@ -404,17 +416,27 @@ def bvh_adapter(source: Path, persons: int | None, split: str | None, *, labels:
                 yield Skipped(str(source_name), f"its skeleton ({len(key[0])} joints) differs from "
                                                 f"the folder's main rig ({len(main[0])} joints)")  # fmt: skip
                 continue
+            if counts[label] < min_clips:
+                yield Skipped(str(source_name), f"action {class_names[label]!r} has "
+                                                f"{counts[label]} file(s), fewer than --min-clips "
+                                                f"{min_clips}")  # fmt: skip
+                continue
             m.skeleton = rig
             if abs(m.fps - info["fps"]) > 1e-6:
                 yield Skipped(str(source_name), f"{m.fps:g} fps, the folder's clips have "
                                                 f"{info['fps']:g} (pass --fps)")  # fmt: skip
                 continue
-            yield limb_clip(m, Path(str(source_name)).stem, split or "train", class_names[label])
+            stem = Path(str(source_name)).stem
+            held_out = test_re is not None and test_re.search(Path(str(source_name)).name)
+            clip_split = "test" if held_out else split or "train"
+            yield limb_clip(m, stem, clip_split, class_names[label])
 
     adapter = Adapter(
         dataset="bvh", name=f"bvh-{source.name}", skeleton=None, representation="limbs",
         persons=1, fps=fps or 0.0, total=len(files), unit="file", run=run,
-        source_files=lambda: files, options={"labels": labels, "fps": fps, "unit_scale": unit_scale},
+        source_files=lambda: files,
+        options={"labels": labels, "fps": fps, "unit_scale": unit_scale, "test_pattern": test_pattern,
+                 "min_clips": min_clips},
     )  # fmt: skip
     adapter.extra = info  # filled while running: the rig and frame rate are known only then
     return adapter
@@ -572,6 +594,11 @@ def add_prepare_subcommand(sub: argparse._SubParsersAction) -> argparse.Argument
                    help="filename (Bandai pattern), sidecar, a .csv index, or a regex with "
                    "(?P<action>...)")  # fmt: skip
     g.add_argument("--unit-scale", type=float, default=None)
+    g.add_argument("--test-pattern", default=None, metavar="REGEX",
+                   help="files whose name matches go to the 'test' split (for example "
+                   "'_(happy|old|tired)_' holds out three Bandai styles)")  # fmt: skip
+    g.add_argument("--min-clips", type=int, default=1, metavar="N",
+                   help="skip actions with fewer than N files")  # fmt: skip
     p.set_defaults(func=cmd_prepare)
     return p
 
@@ -581,7 +608,7 @@ _OPTIONS = {
     "babel": ("amass", "categories", "top_k", "multi_label", "min_frames", "fps", "rest_joints"),
     "humanact12": ("trust_pickle", "layout", "rest_joints", "up_axis", "fps"),
     "gta": ("trust_pickle", "up_axis"),
-    "bvh": ("labels", "fps", "unit_scale"),
+    "bvh": ("labels", "fps", "unit_scale", "test_pattern", "min_clips"),
 }
 
 
