@@ -49,6 +49,11 @@ def add_convert_subcommand(subparsers: argparse._SubParsersAction) -> argparse.A
         help="Euler order of a BVH output (ZXY, XYZ, ...; default ZXY)",
     )
     c.add_argument("--action", default=None, help="action label stored in a .npz output")
+    c.add_argument(
+        "--to-ntu25",
+        action="store_true",
+        help="map a BVH rig onto the NTU-25 skeleton by joint names (docs/datasets.md)",
+    )
     c.set_defaults(func=cmd_convert)
     return c
 
@@ -63,7 +68,7 @@ def _check_output(out: Path) -> None:
         raise ConvertError(f"{out}: output folder {folder} is not writable")
 
 
-def _read_inputs(inputs: list[Path], fps, unit_scale) -> Motion:
+def _read_inputs(inputs: list[Path], fps, unit_scale, keep_end_sites: bool = False) -> Motion:
     from core.data.bvh import load_bvh_take, resample_motion
 
     for p in inputs:
@@ -78,7 +83,7 @@ def _read_inputs(inputs: list[Path], fps, unit_scale) -> Motion:
         if not p.is_file():
             raise ConvertError(f"{p}: file not found")
     if kinds == {".bvh"}:
-        return load_bvh_take(inputs, fps=fps, unit_scale=unit_scale)
+        return load_bvh_take(inputs, fps=fps, unit_scale=unit_scale, keep_end_sites=keep_end_sites)
     if len(inputs) > 1:
         raise ConvertError(
             "expected several .bvh files of one take or a single .npz file, got "
@@ -104,7 +109,15 @@ def cmd_convert(args: argparse.Namespace) -> int:
         raise ConvertError(
             f"--rotation-order must be one of {', '.join(ROTATION_ORDERS)}, got {order!r}"
         )
-    motion = _read_inputs(inputs, args.fps, args.unit_scale)
+    to_ntu25 = getattr(args, "to_ntu25", False)
+    motion = _read_inputs(inputs, args.fps, args.unit_scale, keep_end_sites=to_ntu25)
+    if to_ntu25:
+        from core.data.ntu_mapping import MappingError, map_motion_to_ntu25
+
+        try:
+            motion, _ = map_motion_to_ntu25(motion)
+        except MappingError as exc:
+            raise ConvertError(f"{inputs[0]}: {exc}") from exc
     action = getattr(args, "action", None)
     if action:
         motion.action = action

@@ -366,10 +366,12 @@ def _bvh_labeler(labels: str):
 
 def bvh_adapter(source: Path, persons: int | None, split: str | None, *, labels: str = "filename",
                 fps: float | None = None, unit_scale: float | None = None,
-                test_pattern: str | None = None, min_clips: int = 1, **_) -> Adapter:  # fmt: skip
+                test_pattern: str | None = None, min_clips: int = 1, to_ntu25: bool = False,
+                **_) -> Adapter:  # fmt: skip
     """One clip per file; ``test_pattern`` (a regex searched in the file name) picks the
     files of the ``test`` split, the others go to ``split`` (default ``train``); actions with
-    fewer than ``min_clips`` files are skipped (long tails a recogniser cannot hold out)."""
+    fewer than ``min_clips`` files are skipped (long tails a recogniser cannot hold out);
+    ``to_ntu25`` maps every rig onto NTU-25 by joint names (`core.data.ntu_mapping`)."""
     from core.data.bvh import load_bvh_folder
 
     test_re = None
@@ -394,10 +396,12 @@ def bvh_adapter(source: Path, persons: int | None, split: str | None, *, labels:
             return inner(path)
 
         motions, label_ids, class_names, skipped = load_bvh_folder(
-            source, labels=labeler, fps=fps, unit_scale=unit_scale
+            source, labels=labeler, fps=fps, unit_scale=unit_scale, keep_end_sites=to_ntu25
         )
         for path, reason in skipped:
             yield Skipped(str(path), reason)
+        if to_ntu25:
+            motions, label_ids = yield from _mapped_to_ntu25(motions, label_ids)
         if not motions:
             return
         # The most common rig (joint names + parents) wins; clips on other rigs are skipped.
@@ -436,10 +440,25 @@ def bvh_adapter(source: Path, persons: int | None, split: str | None, *, labels:
         persons=1, fps=fps or 0.0, total=len(files), unit="file", run=run,
         source_files=lambda: files,
         options={"labels": labels, "fps": fps, "unit_scale": unit_scale, "test_pattern": test_pattern,
-                 "min_clips": min_clips},
+                 "min_clips": min_clips, "to_ntu25": to_ntu25},
     )  # fmt: skip
     adapter.extra = info  # filled while running: the rig and frame rate are known only then
     return adapter
+
+
+def _mapped_to_ntu25(motions, label_ids):
+    """Map each motion onto NTU-25; yields `Skipped` for rigs the rules cannot map and
+    returns the mapped ``(motions, label_ids)``."""
+    from core.data.ntu_mapping import MappingError, map_motion_to_ntu25
+
+    kept, labels = [], []
+    for m, label in zip(motions, label_ids, strict=True):
+        try:
+            kept.append(map_motion_to_ntu25(m)[0])
+            labels.append(label)
+        except MappingError as exc:
+            yield Skipped(str(m.metadata.get("source", "")), str(exc))
+    return kept, labels
 
 
 ADAPTERS = {
@@ -599,6 +618,8 @@ def add_prepare_subcommand(sub: argparse._SubParsersAction) -> argparse.Argument
                    "'_(happy|old|tired)_' holds out three Bandai styles)")  # fmt: skip
     g.add_argument("--min-clips", type=int, default=1, metavar="N",
                    help="skip actions with fewer than N files")  # fmt: skip
+    g.add_argument("--to-ntu25", action="store_true",
+                   help="map the rig onto NTU-25 by joint names (to mix with NTU-shaped data)")  # fmt: skip
     p.set_defaults(func=cmd_prepare)
     return p
 
@@ -608,7 +629,7 @@ _OPTIONS = {
     "babel": ("amass", "categories", "top_k", "multi_label", "min_frames", "fps", "rest_joints"),
     "humanact12": ("trust_pickle", "layout", "rest_joints", "up_axis", "fps"),
     "gta": ("trust_pickle", "up_axis"),
-    "bvh": ("labels", "fps", "unit_scale", "test_pattern", "min_clips"),
+    "bvh": ("labels", "fps", "unit_scale", "test_pattern", "min_clips", "to_ntu25"),
 }
 
 
