@@ -93,7 +93,8 @@ class GraphTemporalConv(nn.Module):
             mixing[k] @ y[:, k * self.n_out : (k + 1) * self.n_out].reshape(v, -1)
             for k in range(self.partitions)
         )  # (V_out, C_out·N·T')
-        out = out.view(-1, self.n_out, n * t_out) + self.bias
+        # bias in the activations' dtype: under bf16 autocast the whole stack stays bf16
+        out = out.view(-1, self.n_out, n * t_out) + self.bias.to(out.dtype)
         return out.view(-1, self.n_out, n, t_out)
 
 
@@ -152,7 +153,8 @@ class GraphDiscriminator(nn.Module):
         windows = temporal_windows(h, kernel=4, stride=2, padding=1)  # (V, C, 4, N, T')
         t_out = windows.shape[-1]
         windows = windows.reshape(-1, n * t_out)  # (V·C·4, N·T')
-        h = F.leaky_relu(self.final.weight @ windows + self.final_bias[:, None], 0.2)
+        h = self.final.weight @ windows
+        h = F.leaky_relu(h + self.final_bias[:, None].to(h.dtype), 0.2)
         return h.view(-1, n, t_out).sum(dim=2).T  # (N, C_final)
 
     def forward(self, x: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
