@@ -112,6 +112,15 @@ class LabSettings:
         self._set("training/folder", str(folder))
 
     @property
+    def training_cache(self) -> str:
+        """The last prepared cache folder the training panel trained on."""
+        return str(self._get("training/cache", "") or "")
+
+    @training_cache.setter
+    def training_cache(self, folder: str) -> None:
+        self._set("training/cache", str(folder))
+
+    @property
     def trails(self) -> bool:
         """View → Root trails."""
         return _as_bool(self._get("view/trails", False))

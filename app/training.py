@@ -110,7 +110,7 @@ def default_trainer_factory(request: TrainingRequest) -> Trainer:
         return Trainer(dataset, request.out_dir, request.training_config())
     info = read_run_info(request.out_dir)
     extra = info.get("extra", {})
-    data = "synthetic" if extra.get("source") == "synthetic" else request.data
+    data = run_data(info, request.data)
     dataset = load_dataset(data, int(info["persons"]), seed=int(extra.get("seed", 0)))
     saved = {k: v for k, v in info.get("training", {}).items() if k in _CONFIG_FIELDS}
     return Trainer(
@@ -123,6 +123,18 @@ def default_trainer_factory(request: TrainingRequest) -> Trainer:
 
 
 _CONFIG_FIELDS = set(TrainingConfig.__dataclass_fields__)
+
+
+def run_data(info: dict, fallback: str) -> str:
+    """The data a run (its ``run.json``) was trained on, as a ``data`` spec: the synthetic
+    data set, or ``DIR:SPLIT`` of the prepared cache; ``fallback`` when the run does not say."""
+    extra = info.get("extra", {})
+    if extra.get("source") == "synthetic":
+        return "synthetic"
+    if extra.get("source") == "cache" and extra.get("cache"):
+        split = extra.get("split")
+        return f"{extra['cache']}:{split}" if split else str(extra["cache"])
+    return fallback
 
 
 def prepare_request(request: TrainingRequest) -> TrainingRequest:

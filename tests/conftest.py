@@ -1,4 +1,5 @@
-"""Shared test set-up: a headless-safe Qt platform and hand-made motions."""
+"""Shared test set-up: a headless-safe Qt platform, hand-made motions, and a check that no
+VTK object (plotter, render window, renderer, actor) outlives a ``gui`` test."""
 
 from __future__ import annotations
 
@@ -22,6 +23,43 @@ os.environ.setdefault("QT_API", "pyside6")  # pyvistaqt goes through qtpy
 from motions import walking_motion  # noqa: E402  (tests/ is on sys.path)
 
 from core.motion import Motion  # noqa: E402
+
+_CALL_REPORT = pytest.StashKey[pytest.TestReport]()
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Keep the outcome of the test body: the leak check stays quiet after a failure."""
+    report = yield
+    if report.when == "call":
+        item.stash[_CALL_REPORT] = report
+    return report
+
+
+@pytest.fixture(autouse=True)
+def no_vtk_object_outlives_its_test(request):
+    """In ``gui`` tests: record every plotter (with its render window, interactor and
+    renderers) and actor made during the test, and fail its teardown naming those still
+    alive once the test's fixtures are torn down, Qt's pending deletions are done and the
+    garbage is collected. Yields the `vtk_leaks.VtkTracker` (None outside ``gui`` tests)."""
+    if request.node.get_closest_marker("gui") is None:
+        yield None
+        return
+    from vtk_leaks import VtkTracker
+
+    tracker = VtkTracker()
+    with pytest.MonkeyPatch.context() as patches:
+        tracker.install(patches)
+        yield tracker
+        report = request.node.stash.get(_CALL_REPORT, None)
+        if report is None or report.failed:
+            return  # the failure is the news; its traceback still holds the test's objects
+        # The fixtures set up after this one are torn down by now, but pytest keeps their
+        # values (a window, a plotter) in ``funcargs`` until the whole teardown is over.
+        request.node.funcargs.clear()
+        leaked = tracker.leaks()
+        tracker.close_leaked()
+    assert not leaked, f"{len(leaked)} VTK object(s) outlived the test:\n" + "\n".join(leaked)
 
 
 @pytest.fixture

@@ -1,8 +1,9 @@
 """The training panel: start, pause, continue, stop (with a checkpoint), resume a run folder,
-live plots, preview, and closing the window while training.
+live plots, preview, training on a prepared cache, and closing the window while training.
 
-A factory injects a tiny generator and discriminator on a toy data set, so an iteration takes
-milliseconds; the training really runs on the controller's worker thread.
+A factory injects a tiny generator and discriminator on a toy data set (or on the prepared
+cache the request names), so an iteration takes milliseconds; the training really runs on
+the controller's worker thread.
 """
 
 from __future__ import annotations
@@ -13,12 +14,20 @@ import pytest
 import shiboken6
 from PySide6.QtCore import QCoreApplication, QEvent
 from PySide6.QtWidgets import QApplication
-from toy_data import SMALL_D_WIDTHS, small_generator_config, toy_dataset
+from toy_data import SMALL_D_WIDTHS, small_generator_config, toy_dataset, write_toy_cache
 
 from app.main_window import MainWindow
-from app.panels.training import TrainingPanel, format_duration
+from app.panels.training import OPEN_CACHE, SYNTHETIC, TrainingPanel, format_duration
 from app.settings import LabSettings
-from app.training import TrainingController, TrainingRequest, TrainingStatus, rate_and_eta
+from app.training import (
+    TrainingController,
+    TrainingRequest,
+    TrainingStatus,
+    rate_and_eta,
+    run_data,
+)
+from core.data.cache import CACHE_FORMAT, CACHE_VERSION
+from core.data.dataset import load_dataset
 from core.sampling import MotionSampler
 from core.training import Trainer
 
@@ -38,8 +47,9 @@ def factory(dataset):
 
     def make(request: TrainingRequest) -> Trainer:
         built.append(request)
-        return Trainer(dataset, request.out_dir, request.training_config(),
-                       generator_config=small_generator_config(dataset),
+        data = dataset if request.data == SYNTHETIC else load_dataset(request.data, request.persons)
+        return Trainer(data, request.out_dir, request.training_config(),
+                       generator_config=small_generator_config(data),
                        discriminator_widths=SMALL_D_WIDTHS)  # fmt: skip
 
     make.built = built
@@ -145,6 +155,72 @@ def test_a_bad_run_folder_is_reported(panel, tmp_path) -> None:
     assert not panel.start(resume=True)
     assert "no training state" in panel.errors[-1][1]
     assert not panel.controller.active
+
+
+def pick(box, data) -> None:
+    """Choose the item of ``data`` in a combo box as a user does (``activated`` fires)."""
+    box.setCurrentIndex(box.findData(data))
+    box.activated.emit(box.currentIndex())
+
+
+def person_choices(panel: TrainingPanel) -> list[int]:
+    return [panel.persons_box.itemData(i) for i in range(panel.persons_box.count())]
+
+
+def test_train_on_a_prepared_cache(qtbot, panel, factory, tmp_path) -> None:
+    cache = tmp_path / "cache"
+    write_toy_cache(cache, persons=1, clips=6, classes=2)
+    starts: list[str] = []
+    panel.ask_cache_folder = lambda start: starts.append(start) or str(cache)
+    assert panel.data_spec == SYNTHETIC and panel.persons_box.currentData() == 2
+    pick(panel.data_box, OPEN_CACHE)
+    assert panel.errors == [] and starts == [""]
+    assert panel.data_spec == str(cache) and panel.data_box.currentText() == "cache"
+    assert (
+        panel.data_info.text() == "toycache · 1 person · 6 train clips\n2 classes: class0, class1"
+    )
+    assert person_choices(panel) == [1] and panel.persons_box.currentData() == 1  # aligned
+    assert panel.settings.training_cache == str(cache)
+
+    panel.start_button.click()
+    assert panel.controller.active
+    qtbot.waitUntil(lambda: panel.controller.last_iteration >= 2, timeout=WAIT_MS)
+    request = factory.built[-1]
+    assert request.data == str(cache) and request.persons == 1
+    panel.stop_button.click()
+    qtbot.waitUntil(lambda: not panel.controller.active, timeout=WAIT_MS)
+    run = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert run["dataset"] == "toycache:train" and run["persons"] == 1
+    assert run["class_names"] == ["class0", "class1"]
+    assert run_data(run, SYNTHETIC) == f"{cache}:train"  # a resume trains on the cache again
+    assert (tmp_path / "run" / "model.safetensors").is_file() and panel.errors == []
+
+    # Back to the synthetic data set: every person count again; the cache stays on offer.
+    pick(panel.data_box, SYNTHETIC)
+    assert panel.request().data == SYNTHETIC and person_choices(panel) == [1, 2, 3, 4, 5]
+    assert panel.persons_box.currentData() == 1 and panel.data_box.findData(str(cache)) > 0
+
+
+def test_a_folder_that_is_no_cache_is_refused(panel, tmp_path) -> None:
+    cache, plain, broken = tmp_path / "cache", tmp_path / "plain", tmp_path / "broken"
+    write_toy_cache(cache, persons=3, clips=3)
+    assert panel.set_data(str(cache)) and person_choices(panel) == [3]
+    plain.mkdir()
+    broken.mkdir()
+    manifest = {"format": CACHE_FORMAT, "version": CACHE_VERSION, "name": "x", "classes": ["a"]}
+    (broken / "manifest.json").write_text(json.dumps(manifest))
+    answers = iter([str(plain), str(broken), str(tmp_path / "missing"), None])
+    panel.ask_cache_folder = lambda start: next(answers)
+    for _ in range(4):  # the last one is cancelled: nothing to report
+        pick(panel.data_box, OPEN_CACHE)
+    assert [title for title, _ in panel.errors] == ["Could not open the data set"] * 3
+    assert panel.errors[0][1].startswith(f"{plain}: not a prepared cache (manifest.json not")
+    assert panel.errors[1][1] == f"{broken}: manifest.json has no persons"
+    assert panel.errors[2][1].startswith(f"{tmp_path / 'missing'}: cache folder not found")
+    # The previous choice stays, in the box and in the request.
+    assert panel.data_spec == str(cache) and panel.data_box.currentData() == str(cache)
+    assert person_choices(panel) == [3] and "toycache" in panel.data_info.text()
+    assert panel.request().data == str(cache) and panel.request().persons == 3
 
 
 def test_rate_eta_and_durations() -> None:

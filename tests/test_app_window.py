@@ -9,6 +9,8 @@ Errors are recorded instead of shown; settings go to an INI file under ``tmp_pat
 from __future__ import annotations
 
 import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -23,6 +25,7 @@ from app.settings import LabSettings, ini_settings
 from app.state import AppState, LoopMode
 from core.motion import Motion
 from core.sampling import DEFAULT_MODELS
+from viewers.skeleton_scene import GHOST_STEPS
 
 pytestmark = [pytest.mark.gui, pytest.mark.usefixtures("one_torch_thread")]
 
@@ -364,12 +367,237 @@ def test_settings_persist_between_windows(qtbot, lab) -> None:
         assert again.size() == size  # the geometry came back (Qt shrinks it to fit a screen)
 
 
-def test_new_seed_redraws_pixels(lab) -> None:
-    window = lab(2)
-    if not _has_gl_display():
-        pytest.skip("the GL viewport stays blank on Qt's offscreen platform")
-    before = window.viewport.plotter.screenshot(return_img=True)
-    window.generation_panel.seed_spin.setValue(11)
+# --- every control changes what is drawn: the scene and its pixels ------------------------
+
+MIN_CHANGED = 0.002  # the fraction of viewport pixels a visible change alters, at least
+
+
+@dataclass(frozen=True)
+class Drawing:
+    """What the viewport shows: joints, camera, visible trails and ghosts, caption, pixels."""
+
+    joints: np.ndarray
+    camera: tuple[float, ...]
+    extras: int
+    caption: str
+    pixels: np.ndarray | None  # None where the viewport cannot draw (Qt's offscreen platform)
+
+
+def screenshot(window: MainWindow) -> np.ndarray | None:
+    return window.viewport.plotter.screenshot(return_img=True) if _has_gl_display() else None
+
+
+def drawing(window: MainWindow) -> Drawing:
+    scene = window.viewport.scene
+    extras = sum(bool(a.GetVisibility()) for p in scene.persons for a in p.actors[2:])
+    return Drawing(
+        points(window),
+        tuple(scene.plotter.camera.position),
+        extras,
+        scene.caption.input,
+        screenshot(window),
+    )
+
+
+def changed_pixels(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.any(a != b, axis=-1).mean())
+
+
+def differs(attribute: str, before: Drawing, after: Drawing) -> bool:
+    a, b = getattr(before, attribute), getattr(after, attribute)
+    if isinstance(a, np.ndarray):
+        return a.shape != b.shape or not np.allclose(a, b, atol=1e-4)
+    return a != b
+
+
+def pick(box, data) -> None:
+    """Choose the item of ``data`` in a combo box as a user does (``activated`` fires)."""
+    box.setCurrentIndex(box.findData(data))
+    box.activated.emit(box.currentIndex())
+
+
+def pick_action(row: int) -> Callable[[MainWindow], None]:
+    return lambda window: window.generation_panel.action_list.setCurrentRow(row)
+
+
+def panel_set(**values) -> Callable[[MainWindow], None]:
+    """Set generation panel widgets by name, as a user does: ``panel_set(seed_spin=5)``;
+    a bool checks a checkable box, anything else is ``setValue``."""
+
+    def apply(window: MainWindow) -> None:
+        for name, value in values.items():
+            widget = getattr(window.generation_panel, name)
+            widget.setChecked(value) if isinstance(value, bool) else widget.setValue(value)
+
+    return apply
+
+
+def click(name: str, panel: str = "playback_bar") -> Callable[[MainWindow], None]:
+    return lambda window: getattr(getattr(window, panel), name).click()
+
+
+def camera(preset: str) -> Callable[[MainWindow], None]:
+    return lambda window: window.playback_bar.camera_box.setCurrentText(preset)
+
+
+def frame(i: int) -> Callable[[MainWindow], None]:
+    return lambda window: window.state.set_frame(i)
+
+
+def push_seen_from_above(window: MainWindow) -> None:
+    """Frame 50 of "push" (the roots wander most) from the top: trails and ghosts show."""
+    pick_action(window.state.sampler.class_names.index("push"))(window)
     settle(window)
-    after = window.viewport.plotter.screenshot(return_img=True)
-    assert np.any(before != after, axis=-1).mean() > 0.002
+    camera("top")(window)
+    window.state.set_frame(50)
+
+
+@dataclass(frozen=True)
+class Control:
+    """One generation or view control: ``change`` moves it (after ``setup``), ``state``
+    says the state and scene took it, ``scene`` names what of the `Drawing` must differ
+    (None: the drawing stays, pixel for pixel), ``undo`` puts the control back (the
+    pixels come back exactly)."""
+
+    name: str
+    change: Callable[[MainWindow], object]
+    state: Callable[[MainWindow], bool]
+    scene: tuple[str, ...] | None = ("joints",)
+    setup: Callable[[MainWindow], object] | None = None
+    undo: Callable[[MainWindow], object] | None = None
+
+
+def _trail_is_the_root_path(window: MainWindow) -> bool:
+    scene, i = window.viewport.scene, window.state.frame
+    path = window.state.clip.motion.joints[:, : i + 1, 0]
+    return scene.trails and all(
+        np.allclose(person.trail.points, path[p]) for p, person in enumerate(scene.persons)
+    )
+
+
+def _ghosts_are_earlier_poses(window: MainWindow) -> bool:
+    scene, i = window.viewport.scene, window.state.frame
+    joints = window.state.clip.motion.joints
+    return scene.ghost and all(
+        np.allclose(ghost.points, joints[p, i - k])
+        for p, person in enumerate(scene.persons)
+        for k, ghost in zip(GHOST_STEPS, person.ghosts, strict=True)
+    )
+
+
+STEP_SCENE = ("joints", "caption")
+CONTROLS = (
+    Control("action", pick_action(3), lambda w: w.state.action == "hug", undo=pick_action(0)),
+    Control("persons", lambda w: pick(w.generation_panel.persons_box, 1),
+            lambda w: w.state.persons == 1 and len(w.viewport.scene.persons) == 1,
+            undo=lambda w: pick(w.generation_panel.persons_box, 2)),
+    Control("model", lambda w: pick(w.generation_panel.model_box, default_source(1)),
+            lambda w: w.state.model_source == default_source(1) and w.state.action == "walk",
+            undo=lambda w: pick(w.generation_panel.model_box, default_source(2))),
+    Control("seed", panel_set(seed_spin=5), lambda w: w.state.seed == 5,
+            undo=panel_set(seed_spin=0)),
+    Control("new seed", click("new_seed_button", "generation_panel"),
+            lambda w: w.state.seed != 0 and w.generation_panel.seed_spin.value() == w.state.seed,
+            undo=panel_set(seed_spin=0)),
+    Control("spectrum minimum", panel_set(min_spin=10.0),
+            lambda w: w.state.spectrum.minimum == 10.0,
+            setup=panel_set(min_spin=2.0), undo=panel_set(min_spin=2.0)),
+    Control("spectrum maximum", panel_set(max_spin=5.0),
+            lambda w: w.state.spectrum.maximum == 5.0, undo=panel_set(max_spin=100.0)),
+    Control("multiplier", panel_set(multiplier_spin=3.0),
+            lambda w: w.state.spectrum.multiplier == 3.0, undo=panel_set(multiplier_spin=1.0)),
+    Control("reset length-scales", click("reset_spectrum_button", "generation_panel"),
+            lambda w: w.state.spectrum == w.state.default_spectrum,
+            setup=panel_set(min_spin=4.0, multiplier_spin=2.5)),
+    Control("frames", panel_set(frames_spin=20),  # frame 51 is gone: the last one shows
+            lambda w: w.viewport.scene.num_frames == 20 and w.state.frame == 19
+            and w.playback_bar.slider.maximum() == 19, scene=STEP_SCENE, setup=frame(50)),
+    Control("grid on", panel_set(grid_spin=3), lambda w: len(w.viewport.scene.persons) == 6,
+            undo=panel_set(grid_spin=1)),
+    Control("grid k", panel_set(grid_spin=3), lambda w: len(w.viewport.scene.persons) == 6,
+            setup=panel_set(grid_spin=2), undo=panel_set(grid_spin=2)),
+    Control("grid off", panel_set(grid_spin=1), lambda w: len(w.viewport.scene.persons) == 2,
+            setup=panel_set(grid_spin=3), undo=panel_set(grid_spin=3)),
+    Control("interpolation on", panel_set(interpolation_box=True),
+            lambda w: w.state.interpolate, setup=panel_set(seed_b_spin=7, blend_slider=0.5),
+            undo=panel_set(interpolation_box=False)),
+    Control("interpolation slider", panel_set(blend_slider=0.5), lambda w: w.state.blend == 0.5,
+            setup=panel_set(interpolation_box=True, seed_b_spin=7),
+            undo=panel_set(blend_slider=0.0)),
+    Control("seed B", panel_set(seed_b_spin=9), lambda w: w.state.seed_b == 9,
+            setup=panel_set(interpolation_box=True, seed_b_spin=7, blend_slider=1.0),
+            undo=panel_set(seed_b_spin=7)),
+    Control("step forward", click("forward_button"), lambda w: w.state.frame == 11,
+            scene=STEP_SCENE, setup=frame(10), undo=click("back_button")),
+    Control("step back", click("back_button"), lambda w: w.state.frame == 9,
+            scene=STEP_SCENE, setup=frame(10), undo=click("forward_button")),
+    Control("last frame", click("last_button"),
+            lambda w: w.state.frame == w.state.num_frames - 1, scene=STEP_SCENE,
+            undo=click("first_button")),
+    Control("scrub", lambda w: w.playback_bar.slider.setValue(30),
+            lambda w: w.state.frame == w.viewport.scene.frame == 30, scene=STEP_SCENE,
+            undo=lambda w: w.playback_bar.slider.setValue(0)),
+    Control("play", lambda w: (click("play_button")(w), w.clock.advance(1000 * 12 / w.state.fps)),
+            lambda w: w.state.playing and w.state.frame == 12, scene=STEP_SCENE),
+    Control("speed", lambda w: w.playback_bar.speed_spin.setValue(2.0),
+            lambda w: w.state.speed == 2.0, scene=None),
+    Control("loop mode", lambda w: w.playback_bar.loop_box.setCurrentIndex(2),
+            lambda w: w.state.loop_mode == LoopMode.PING_PONG, scene=None),
+    *(
+        Control(f"camera {preset}", camera(preset),
+                lambda w, p=preset: w.viewport.scene.camera_preset == p, scene=("camera",),
+                undo=camera("front"))
+        for preset in ("side", "top", "follow")
+    ),
+    Control("trails", lambda w: w.trails_action.trigger(), _trail_is_the_root_path,
+            scene=("extras",), setup=push_seen_from_above,
+            undo=lambda w: w.trails_action.trigger()),
+    Control("ghost", lambda w: w.ghost_action.trigger(), _ghosts_are_earlier_poses,
+            scene=("extras",), setup=push_seen_from_above,
+            undo=lambda w: w.ghost_action.trigger()),
+)  # fmt: skip
+
+
+@pytest.mark.parametrize("control", CONTROLS, ids=lambda c: c.name)
+def test_each_control_changes_the_scene_and_its_pixels(lab, control: Control) -> None:
+    window = lab(2)
+    if control.setup is not None:
+        control.setup(window)
+    settle(window)
+    before = drawing(window)
+    pixels = before.pixels is not None
+    if pixels:  # figures are drawn, and drawing again gives the same pixels
+        assert before.pixels.std() > 0
+        assert changed_pixels(before.pixels, screenshot(window)) == 0.0
+
+    control.change(window)
+    settle(window)
+    after = drawing(window)
+    assert control.state(window), control.name
+    # The scene draws the state's clip at the state's frame.
+    np.testing.assert_array_equal(
+        after.joints, window.state.clip.motion.joints[:, window.state.frame]
+    )
+    if control.scene is None:  # timing only: nothing drawn changes
+        assert not any(differs(a, before, after) for a in ("joints", "camera", "extras"))
+    for attribute in control.scene or ():
+        assert differs(attribute, before, after), attribute
+    if pixels:
+        changed = changed_pixels(before.pixels, after.pixels)
+        if control.scene is None:
+            assert changed == 0.0, f"{changed:.3%} of the pixels changed"
+        else:
+            assert changed > MIN_CHANGED, f"only {changed:.3%} of the pixels changed"
+
+    if control.undo is not None:  # the control back where it was: the same drawing
+        control.undo(window)
+        settle(window)
+        back = drawing(window)
+        np.testing.assert_allclose(back.joints, before.joints, atol=1e-6)
+        assert back.camera == before.camera and back.caption == before.caption
+        if pixels:
+            undone = changed_pixels(before.pixels, back.pixels)
+            assert undone == 0.0, f"{undone:.3%} of the pixels differ after the undo"
+    assert window.errors == []
+    if not pixels:
+        pytest.skip("the GL viewport stays blank on Qt's offscreen platform: state only")

@@ -12,9 +12,7 @@ from core.rotations import axis_angle_to_matrix
 from core.skeleton import NTU25
 
 
-def toy_dataset(
-    persons: int = 2, clips: int = 12, classes: int = 3, seed: int = 0
-) -> MotionDataset:
+def toy_motions(persons: int = 2, clips: int = 12, seed: int = 0) -> list[Motion]:
     g = torch.Generator().manual_seed(seed)
     offsets = torch.randn(25, 3, generator=g) * 0.1
     motions = []
@@ -23,8 +21,30 @@ def toy_dataset(
         rots = axis_angle_to_matrix(torch.randn(persons, frames, 25, 3, generator=g) * 0.2)
         root = torch.randn(persons, frames, 3, generator=g)
         motions.append(Motion(forward_kinematics(rots, offsets, root, NTU25).numpy(), NTU25))
+    return motions
+
+
+def toy_dataset(
+    persons: int = 2, clips: int = 12, classes: int = 3, seed: int = 0
+) -> MotionDataset:
     names = tuple(f"class{c}" for c in range(classes))
-    return MotionDataset.from_motions("toy", motions, [i % classes for i in range(clips)], names)
+    labels = [i % classes for i in range(clips)]
+    return MotionDataset.from_motions("toy", toy_motions(persons, clips, seed), labels, names)
+
+
+def write_toy_cache(
+    folder, persons: int = 2, clips: int = 6, classes: int = 2, name: str = "toycache"
+) -> dict:
+    """The toy clips as a prepared cache folder (limb representation, one train split), as
+    ``main.py prepare`` writes it; returns its manifest."""
+    from core.data.cache import CacheWriter
+    from core.data.prepare import limb_clip
+
+    with CacheWriter(folder, dataset="toy", name=name, skeleton=NTU25,
+                     representation="limbs", persons=persons, fps=30.0) as writer:  # fmt: skip
+        for i, motion in enumerate(toy_motions(persons, clips)):
+            writer.add(limb_clip(motion, f"clip{i}", "train", f"class{i % classes}"))
+        return writer.commit(tuple(f"class{c}" for c in range(classes)))
 
 
 def small_generator_config(dataset: MotionDataset, **overrides) -> GeneratorConfig:

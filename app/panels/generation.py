@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import random
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 import pyqtgraph as pg
@@ -166,8 +167,14 @@ class GenerationPanel(QWidget):
         self.min_spin = _scale_spin(box, 0.01, 1000.0, "shortest length-scale (frames)")
         self.max_spin = _scale_spin(box, 0.01, 1000.0, "longest length-scale (frames)")
         self.multiplier_spin = _scale_spin(box, 0.01, 100.0, "all length-scales times this")
-        for spin in (self.min_spin, self.max_spin, self.multiplier_spin):
-            spin.valueChanged.connect(self._on_spectrum_edited)
+        for spin, name in (
+            (self.min_spin, "minimum"),
+            (self.max_spin, "maximum"),
+            (self.multiplier_spin, "multiplier"),
+        ):
+            spin.valueChanged.connect(
+                lambda value, name=name: self._on_spectrum_edited(name, value)
+            )
         self.reset_spectrum_button = QPushButton("Reset", box)
         self.reset_spectrum_button.setToolTip("The model's default spectrum")
         self.reset_spectrum_button.clicked.connect(self.state.reset_spectrum)
@@ -281,10 +288,15 @@ class GenerationPanel(QWidget):
         if self.state.sampler is not None:
             self.state.set_frames(frames)
 
-    def _on_spectrum_edited(self, _value: float) -> None:
-        spectrum = LengthScaleSpectrum(
-            self.min_spin.value(), self.max_spin.value(), self.multiplier_spin.value()
-        )
+    def _on_spectrum_edited(self, name: str, value: float) -> None:
+        """One field was edited: the other two keep their exact values (the spin boxes show
+        them rounded to 3 decimals, so they are not read back)."""
+        current = self.state.spectrum
+        if current is None:
+            current = LengthScaleSpectrum(
+                self.min_spin.value(), self.max_spin.value(), self.multiplier_spin.value()
+            )
+        spectrum = replace(current, **{name: value})
         try:
             self.state.set_spectrum(spectrum)
         except ValueError as exc:

@@ -8,13 +8,19 @@ label shows the iteration and the time left. Preview asks the run for a fresh ch
 (or takes the folder's latest ``model.safetensors`` when nothing runs) and emits
 ``preview_requested(path)``, which the window turns into a sample in the viewport.
 
+The data is the embedded synthetic data set or a prepared cache folder (``main.py prepare``,
+picked with "Prepared cache…"): the request's ``data`` is then the folder, its ``train``
+split is trained on, and the persons box offers only the cache's person count.
+
 Plots are redrawn at most every `PLOT_INTERVAL_MS` (events may arrive much faster).
 """
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -43,12 +49,14 @@ from app.training import (
     can_resume,
     rate_and_eta,
 )
+from core.data.cache import MANIFEST, read_manifest
 from core.training import Progress
 from viewers.training_plot import read_metrics
 
 PLOT_INTERVAL_MS = 250
 RATE_WINDOW_S = 10.0  # iterations/s is measured over this much recent wall time
-DATA_SETS = ("synthetic",)
+SYNTHETIC = "synthetic"
+OPEN_CACHE = "__open__"
 PERSON_CHOICES = (1, 2, 3, 4, 5)
 FolderChooser = Callable[[str], str | None]  # (start folder) -> folder or None
 
@@ -74,14 +82,58 @@ def format_duration(seconds: float | None) -> str:
     return f"{secs} s"
 
 
+@dataclass(frozen=True)
+class CacheInfo:
+    """What a prepared cache's ``manifest.json`` says about the clips it trains on."""
+
+    folder: str
+    name: str
+    classes: tuple[str, ...]
+    persons: int
+    split: str
+    clips: int | None
+
+    @classmethod
+    def read(cls, folder: str) -> CacheInfo:
+        """Raises ValueError naming the folder and what is missing when it is no cache
+        (no folder, no manifest, no name/classes/persons in it, nothing to train on)."""
+        manifest = read_manifest(folder)
+        missing = [key for key in ("name", "classes", "persons") if not manifest.get(key)]
+        if missing:
+            raise ValueError(f"{folder}: {MANIFEST} has no {', '.join(missing)}")
+        splits = manifest.get("splits") or {}
+        split = "train" if "train" in splits else next(iter(splits), None)
+        if split is None or ("train" not in splits and len(splits) > 1):
+            raise ValueError(
+                f"{folder}: no train split to train on (splits: {', '.join(splits) or 'none'})"
+            )
+        return cls(
+            folder=folder,
+            name=str(manifest["name"]),
+            classes=tuple(str(c) for c in manifest["classes"]),
+            persons=int(manifest["persons"]),
+            split=split,
+            clips=splits[split].get("clips"),
+        )
+
+    def describe(self) -> str:
+        shown = ", ".join(self.classes[:6]) + (", …" if len(self.classes) > 6 else "")
+        clips = f"{self.clips} {self.split} clips" if self.clips is not None else self.split
+        people = f"{self.persons} person{'s' if self.persons != 1 else ''}"
+        return f"{self.name} · {people} · {clips}\n{len(self.classes)} classes: {shown}"
+
+
 class TrainingPanel(QWidget):
     """The Training dock.
 
     Args:
         controller: runs the training (its factory decides which model is trained).
-        settings: remembers the last run folder.
-        report_error: shows failures (bad folder, a run that failed).
-        ask_folder: returns a folder chosen by the user (default: a `QFileDialog`).
+        settings: remembers the last run folder and the last cache trained on.
+        report_error: shows failures (bad folder, a folder that is no cache, a run that
+            failed).
+        ask_folder: returns a run folder chosen by the user (default: a `QFileDialog`).
+        ask_cache_folder: returns a prepared cache folder chosen by the user (default: a
+            `QFileDialog`).
     """
 
     preview_requested = Signal(str)  # path of a model.safetensors
@@ -93,12 +145,16 @@ class TrainingPanel(QWidget):
         report_error: ErrorReporter,
         ask_folder: FolderChooser | None = None,
         parent: QWidget | None = None,
+        *,
+        ask_cache_folder: FolderChooser | None = None,
     ) -> None:
         super().__init__(parent)
         self.controller = controller
         self.settings = settings
         self.report_error = report_error
         self.ask_folder = ask_folder or self._ask_folder
+        self.ask_cache_folder = ask_cache_folder or self._ask_cache_folder
+        self.cache: CacheInfo | None = None  # None: the synthetic data set
         self.series: dict[str, tuple[list[float], list[float]]] = {k: ([], []) for k in _CURVES}
         self.total = 0
         self._rate_samples: list[tuple[float, int]] = []
@@ -133,11 +189,15 @@ class TrainingPanel(QWidget):
         box = QGroupBox("Run", self)
         form = QFormLayout(box)
         self.data_box = QComboBox(box)
-        self.data_box.addItems(DATA_SETS)
-        self.data_box.setToolTip("Training data: the embedded procedural data set")
+        self.data_box.setToolTip(
+            "Training data: the embedded procedural data set or a prepared cache folder"
+        )
+        self.data_box.activated.connect(self._on_data_chosen)
+        self.data_info = QLabel(box)
+        self.data_info.setWordWrap(True)
+        self.data_info.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
         self.persons_box = QComboBox(box)
-        for persons in PERSON_CHOICES:
-            self.persons_box.addItem(str(persons), persons)
+        self._show_data()
         self.iterations_spin = QSpinBox(box)
         self.iterations_spin.setRange(1, 10_000_000)
         self.iterations_spin.setValue(20_000)
@@ -158,6 +218,7 @@ class TrainingPanel(QWidget):
         folder_row.addWidget(self.folder_edit, stretch=1)
         folder_row.addWidget(self.browse_button)
         form.addRow("Data", self.data_box)
+        form.addRow(self.data_info)
         form.addRow("Persons", self.persons_box)
         form.addRow("Iterations", self.iterations_spin)
         form.addRow("Batch size", self.batch_spin)
@@ -220,7 +281,7 @@ class TrainingPanel(QWidget):
         """The request the controls describe."""
         return TrainingRequest(
             out_dir=Path(self.folder_edit.text().strip()).expanduser(),
-            data=self.data_box.currentText(),
+            data=self.data_spec,
             persons=int(self.persons_box.currentData()),
             iterations=self.iterations_spin.value(),
             batch_size=self.batch_spin.value(),
@@ -273,6 +334,83 @@ class TrainingPanel(QWidget):
             self.report_error("Nothing to preview", f"{model} does not exist yet")
             return
         self.preview_requested.emit(str(model))
+
+    # --- the data ----------------------------------------------------------------------
+
+    @property
+    def data_spec(self) -> str:
+        """The request's ``data``: ``"synthetic"`` or the chosen cache folder."""
+        return self.cache.folder if self.cache is not None else SYNTHETIC
+
+    def set_data(self, spec: str) -> bool:
+        """Train on ``spec`` (``"synthetic"`` or a prepared cache folder); a folder that is
+        no cache is reported and the previous choice stays. Returns whether it was taken."""
+        if spec == SYNTHETIC:
+            self.cache = None
+        else:
+            try:
+                self.cache = CacheInfo.read(spec)
+            except (ValueError, OSError) as exc:
+                self.report_error("Could not open the data set", str(exc))
+                self._show_data()
+                return False
+            self.settings.training_cache = spec
+        self._show_data()
+        return True
+
+    def _on_data_chosen(self, index: int) -> None:
+        spec = self.data_box.itemData(index)
+        if spec == OPEN_CACHE:
+            start = self.cache.folder if self.cache else self.settings.training_cache
+            folder = self.ask_cache_folder(start)
+            if folder:
+                self.set_data(folder)
+            else:
+                self._show_data()  # cancelled: back to the current choice
+        elif spec and spec != self.data_spec:
+            self.set_data(spec)
+
+    def _ask_cache_folder(self, start: str) -> str | None:
+        folder = QFileDialog.getExistingDirectory(
+            self, f"Prepared cache (a folder with {MANIFEST})", start
+        )
+        return folder or None
+
+    def _show_data(self) -> None:
+        """The data choices (the current one selected), its description, and the person
+        counts it allows: only the cache's, or any for the synthetic data set."""
+        specs = [SYNTHETIC]
+        for spec in (self.data_spec, self.settings.training_cache):
+            if spec and spec not in specs:
+                specs.append(spec)
+        blocked = self.data_box.blockSignals(True)
+        self.data_box.clear()
+        for spec in specs:
+            text = spec if spec == SYNTHETIC else os.path.basename(spec.rstrip("/\\")) or spec
+            self.data_box.addItem(text, spec)
+            self.data_box.setItemData(self.data_box.count() - 1, spec, Qt.ItemDataRole.ToolTipRole)
+        self.data_box.insertSeparator(self.data_box.count())
+        self.data_box.addItem("Prepared cache…", OPEN_CACHE)
+        self.data_box.setCurrentIndex(self.data_box.findData(self.data_spec))
+        self.data_box.blockSignals(blocked)
+        if self.cache is None:
+            self.data_info.setText("the embedded procedural data set")
+        else:
+            self.data_info.setText(self.cache.describe())
+
+        choices = (self.cache.persons,) if self.cache is not None else PERSON_CHOICES
+        current = self.persons_box.currentData()
+        blocked = self.persons_box.blockSignals(True)
+        self.persons_box.clear()
+        for persons in choices:
+            self.persons_box.addItem(str(persons), persons)
+        self.persons_box.setCurrentIndex(max(self.persons_box.findData(current), 0))
+        self.persons_box.blockSignals(blocked)
+        self.persons_box.setToolTip(
+            f"The cache holds {self.cache.persons}-person clips"
+            if self.cache is not None
+            else "Persons per clip of the synthetic data set"
+        )
 
     def _ask_folder(self, start: str) -> str | None:
         folder = QFileDialog.getExistingDirectory(self, "Run folder", start)
