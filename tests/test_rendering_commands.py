@@ -54,3 +54,24 @@ def test_plot_training_names_bad_line(tmp_path):
     log.write_text('{"iteration": 1}\nnot json\n')
     with pytest.raises(ValueError, match=r"metrics.jsonl:2: not a JSON line"):
         read_metrics(log)
+
+
+def test_montage_with_real_clips_from_a_cache(run, tmp_path, capsys):
+    from toy_data import write_toy_cache
+
+    write_toy_cache(tmp_path / "cache", persons=2, clips=6, classes=3)
+    out = tmp_path / "m.png"
+    assert main(["montage", "--checkpoint", str(run / "model.safetensors"), "--persons", "2",
+                 "--frames", "2", "--real", "--data", str(tmp_path / "cache"),
+                 "--out", str(out)]) == 0  # fmt: skip
+    assert f"real ({tmp_path / 'cache'})" in capsys.readouterr().out
+    plain = tmp_path / "plain.png"
+    assert main(["montage", "--checkpoint", str(run / "model.safetensors"), "--persons", "2",
+                 "--frames", "2", "--out", str(plain)]) == 0  # fmt: skip
+    with Image.open(out) as image, Image.open(plain) as one:
+        assert image.height == one.height == 3 * 200
+        assert image.width - LABEL_WIDTH == 2 * (one.width - LABEL_WIDTH)  # two clips a row
+    write_toy_cache(tmp_path / "two", persons=2, clips=4, classes=2)
+    assert main(["montage", "--checkpoint", str(run / "model.safetensors"), "--persons", "2",
+                 "--real", "--data", str(tmp_path / "two"), "--out", str(out)]) == 2  # fmt: skip
+    assert "no clip of class2 in the cache" in capsys.readouterr().err

@@ -16,7 +16,12 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--persons", type=int, default=1)
     m.add_argument("--seed", type=int, default=0)
     m.add_argument("--frames", type=int, default=6, help="frames per row")
-    m.add_argument("--real", action="store_true", help="add a real (synthetic data) row each")
+    m.add_argument("--real", action="store_true", help="add a real clip next to each row")
+    m.add_argument(
+        "--data",
+        default="synthetic",
+        help="where --real clips come from: 'synthetic' or a prepared cache (DIR or DIR:SPLIT)",
+    )
     m.add_argument("--out", required=True)
     m.set_defaults(func=cmd_montage)
 
@@ -48,20 +53,46 @@ def cmd_montage(args: argparse.Namespace) -> int:
     from viewers.montage import montage, save_png
 
     sampler = MotionSampler.from_spec(args.checkpoint, args.persons)
-    from core.data.synthetic import synthesize
-
+    real_clip = _real_clips(args.data, sampler) if args.real else None
     rows = []
     for index, action in enumerate(sampler.class_names):
         motions = [sampler.sample(action, args.seed + index)]
-        if args.real:
-            rng = np.random.default_rng((args.seed, index, 10_000))
-            motions.append(synthesize(action, sampler.persons, rng))
+        if real_clip is not None:
+            motions.append(real_clip(action, np.random.default_rng((args.seed, index, 10_000))))
         rows.append((action, motions))
     if args.real:
-        print("left: generated, right: real (synthetic data)")
+        print(f"left: generated, right: real ({args.data})")
     save_png(montage(rows, frames=args.frames), args.out)
     print(f"wrote {args.out}: {len(rows)} rows")
     return 0
+
+
+def _real_clips(data: str, sampler):
+    """``(action, rng) -> Motion``: a real clip of the action, the model's length."""
+    from dataclasses import replace
+
+    if data == "synthetic":
+        from core.data.synthetic import synthesize
+
+        return lambda action, rng: synthesize(action, sampler.persons, rng)
+    from core.data.cache import load_cache_motions, resolve_cache_spec
+
+    cache = resolve_cache_spec(data)
+    if cache is None:
+        raise ValueError(f"--data {data!r}: expected 'synthetic' or a prepared cache folder")
+    by_action: dict[str, list] = {}
+    for motion in load_cache_motions(*cache):
+        by_action.setdefault(motion.action, []).append(motion)
+    missing = [a for a in sampler.class_names if a not in by_action]
+    if missing:
+        raise ValueError(f"{data}: no clip of {', '.join(missing)} in the cache")
+
+    def pick(action, rng):
+        clips = by_action[action]
+        motion = clips[int(rng.integers(len(clips)))]
+        return replace(motion, joints=motion.joints[:, : sampler.config.frames])
+
+    return pick
 
 
 def cmd_plot_training(args: argparse.Namespace) -> int:
