@@ -113,3 +113,14 @@ def test_convert_and_prepare_map_onto_ntu25(tmp_path):
     dataset = load_cache(tmp_path / "cache")
     assert dataset.skeleton.name == "ntu25" and dataset.class_names == ("bow", "run")
     assert dataset.clips[0].shape[2] == 25
+
+
+def test_prepare_skips_rigs_the_rules_cannot_map(tmp_path):
+    from test_datasets import BVH
+
+    from core.data.prepare import PrepareError
+
+    rows = "\n".join(f"0 90 {i} 0 0 0 {5 * i} 0 0 0 0 0" for i in range(3))
+    (tmp_path / "dataset-1_walk_normal_001.bvh").write_text(BVH.format(rows=rows))
+    with pytest.raises(PrepareError, match="cannot map the rig onto NTU-25: no joint for"):
+        prepare("bvh", tmp_path, tmp_path / "cache", progress=False, to_ntu25=True)
