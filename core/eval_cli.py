@@ -37,6 +37,13 @@ def add_evaluation_subcommands(sub: argparse._SubParsersAction) -> None:
     )
     t.add_argument("--epochs", type=int, default=80)
     t.add_argument("--batch", type=int, default=64)
+    t.add_argument(
+        "--iterations-per-epoch",
+        type=int,
+        default=None,
+        help="batches per epoch (default: training clips / batch; raise it for a few long "
+        "clips, e.g. windows / batch)",
+    )
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--sqrt-class-sampling", action="store_true")
     t.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1 ...")
@@ -149,6 +156,8 @@ def cmd_train_recognizer(args: argparse.Namespace) -> int:
         raise EvaluationUsageError(f"--persons must be ≥ 1, got {args.persons}")
     if args.epochs < 0 or args.batch < 1:
         raise EvaluationUsageError("--epochs must be ≥ 0 and --batch ≥ 1")
+    if args.iterations_per_epoch is not None and args.iterations_per_epoch < 1:
+        raise EvaluationUsageError("--iterations-per-epoch must be ≥ 1")
     out = Path(args.out)
     folder = out.parent if out.suffix in (".safetensors", ".json") else out
     if folder.exists() and not folder.is_dir():
@@ -165,6 +174,7 @@ def cmd_train_recognizer(args: argparse.Namespace) -> int:
         sqrt_class_sampling=args.sqrt_class_sampling,
         device=args.device,
         bf16=args.bf16,
+        iterations_per_epoch=args.iterations_per_epoch,
     )
     report = train_recognizer(train, test, out, config, progress=True)
     path = recognizer_output_path(out, train)

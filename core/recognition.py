@@ -343,10 +343,10 @@ def train_recognizer(
         "frames": config.frames,
         "dataset": train.name,
         "dataset_hash": dataset_hash(train),
-        "dataset_metadata": dict(train.metadata),
+        "dataset_metadata": _metadata_summary(train.metadata),
         "test_dataset": test.name,
         "test_dataset_hash": dataset_hash(test),
-        "test_dataset_metadata": dict(test.metadata),
+        "test_dataset_metadata": _metadata_summary(test.metadata),
         "test_windows": int(labels.shape[0]),
         "test_accuracy": accuracy(predictions, labels.numpy()),
         "test_accuracy_overall": float((predictions == labels.numpy()).mean()),
@@ -355,13 +355,32 @@ def train_recognizer(
         "iterations_per_epoch": per_epoch,
         "log": log,
     }
+    text = json.dumps(info, indent=2) + "\n"  # before any file is written: all or nothing
     save_tensors(path, model.state_dict(), {"format": RECOGNIZER_FORMAT})
-    write_text_atomic(path.with_suffix(".json"), json.dumps(info, indent=2) + "\n")
+    write_text_atomic(path.with_suffix(".json"), text)
     return info
 
 
 def _jsonable(d: dict) -> dict:
     return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+
+
+def _metadata_summary(metadata: dict) -> dict:
+    """The JSON-representable part of a dataset's metadata; arrays (per-clip origins, bone
+    lengths of a cache) are recorded by shape only."""
+    summary = {}
+    for key, value in metadata.items():
+        if isinstance(value, (torch.Tensor, np.ndarray)):
+            summary[key] = {"array_shape": list(value.shape)}
+        elif isinstance(value, (str, int, float, bool)) or value is None:
+            summary[key] = value
+        elif isinstance(value, (list, tuple)) and all(
+            isinstance(v, (str, int, float, bool)) for v in value
+        ):
+            summary[key] = list(value)
+        else:
+            summary[key] = repr(value)[:200]
+    return summary
 
 
 def recognizer_output_path(out: str | os.PathLike, dataset: MotionDataset) -> Path:
