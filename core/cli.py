@@ -153,6 +153,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             vertices=dataset.vertices,
             channels=dataset.channels,
             persons=dataset.persons,
+            output=dataset.representation,
             positional_encoding=args.positional_encoding,
             interaction=args.interaction,
             shared_latent=not args.unshared_latent,

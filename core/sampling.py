@@ -18,7 +18,11 @@ from core.checkpoint import CheckpointError, load_model_files
 from core.models.generator import ActFormerGenerator, GeneratorConfig
 from core.motion import Motion
 from core.prior import GaussianProcessPrior, LengthScaleSpectrum
-from core.representations import limbs_to_joints
+from core.representations import (
+    limbs_to_joints,
+    rest_offsets_from_joints,
+    rot6d_translation_to_joints,
+)
 from core.skeleton import BUILTIN_SKELETONS, Skeleton
 
 RESOURCES = Path(__file__).resolve().parent.parent / "resources"
@@ -69,6 +73,17 @@ class MotionSampler:
             self.skeleton = skeleton
         self.fps = float(info["fps"])
         self.bone_lengths = torch.tensor(info["bone_lengths"], dtype=torch.float32)
+        self.rest_offsets = None  # 6D models: forward kinematics on the training data's rest pose
+        if generator.cfg.output == "rot6d":
+            rest = (info.get("extra") or {}).get("rest_joints")
+            if rest is None:
+                raise CheckpointError(
+                    f"{source or 'model'}: a 6D model needs 'extra.rest_joints' (the rest pose) "
+                    "in its description"
+                )
+            self.rest_offsets = rest_offsets_from_joints(
+                torch.tensor(rest, dtype=torch.float32), self.skeleton
+            )
 
     @property
     def config(self) -> GeneratorConfig:
@@ -148,7 +163,10 @@ class MotionSampler:
     def decode(self, z: torch.Tensor, labels: torch.Tensor) -> np.ndarray:
         """Generator output → joints ``(n, P, T, J, 3)`` float32, feet on the ground."""
         out = self.generator(z, labels)
-        joints = limbs_to_joints(out, self.bone_lengths, self.skeleton)
+        if self.rest_offsets is not None:
+            joints = rot6d_translation_to_joints(out, self.rest_offsets, self.skeleton)
+        else:
+            joints = limbs_to_joints(out, self.bone_lengths, self.skeleton)
         joints[..., 1] -= joints[..., 1].amin(dim=(1, 2, 3), keepdim=True)
         return joints.numpy().astype(np.float32)
 

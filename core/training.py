@@ -153,6 +153,7 @@ class Trainer:
             vertices=dataset.vertices,
             channels=dataset.channels,
             persons=dataset.persons,
+            output=dataset.representation,
         )
         self._check_compatible()
         self.d_config = DiscriminatorConfig(
@@ -199,6 +200,11 @@ class Trainer:
                 f"{g.channels}, persons {g.persons}) does not match dataset {ds.name!r} (classes "
                 f"{ds.num_classes}, vertices {ds.vertices}, channels {ds.channels}, persons "
                 f"{ds.persons})"
+            )
+        if g.output != ds.representation:
+            raise ValueError(
+                f"generator output {g.output!r} does not match dataset {ds.name!r}, whose "
+                f"clips are in the {ds.representation!r} representation"
             )
 
     # --- one iteration ---------------------------------------------------------------
@@ -330,8 +336,12 @@ class Trainer:
             generator=self.g_config.to_dict(),
             discriminator=self.d_config.to_dict(),
             training=asdict(self.config),
-            # scalar facts only (clip name lists and per-clip tensors stay in the dataset)
-            extra={k: v for k, v in ds.metadata.items() if isinstance(v, (str, int, float, bool))},
+            # scalar facts (clip name lists and per-clip tensors stay in the dataset)
+            extra={
+                k: v
+                for k, v in ds.metadata.items()
+                if isinstance(v, (str, int, float, bool)) or k == "rest_joints"
+            },  # the rest pose is what 6D models need to turn rotations into joints
         )
 
     def _write_run_info(self) -> None:

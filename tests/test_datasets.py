@@ -655,3 +655,46 @@ def test_prepare_bvh_holds_out_a_test_pattern_and_drops_rare_actions(tmp_path):
     assert manifest["options"]["test_pattern"] == "_(happy)_"
     with pytest.raises(PrepareError, match="--test-pattern"):
         prepare("bvh", tmp_path, tmp_path / "d", progress=False, test_pattern="(")
+
+
+def _train_and_sample(cache: Path, persons: int, out: Path):
+    """One training iteration on a prepared cache, then a clip from the saved model."""
+    from toy_data import SMALL_D_WIDTHS, small_generator_config
+
+    from core.sampling import MotionSampler
+    from core.training import Trainer, TrainingConfig
+
+    dataset = load_dataset(str(cache), persons)
+    config = TrainingConfig(iterations=1, batch_size=4, log_every=1)
+    Trainer(dataset, out, config, generator_config=small_generator_config(dataset),
+            discriminator_widths=SMALL_D_WIDTHS).run()  # fmt: skip
+    sampler = MotionSampler.load(out / "model.safetensors")
+    return dataset, sampler.sample(dataset.class_names[0], seed=0)
+
+
+def test_a_6d_cache_trains_and_samples_joints(tmp_path):
+    path = tmp_path / "humanact12poses.pkl"
+    path.write_bytes(pickle.dumps(action_pickle(), protocol=4))
+    prepare("humanact12", path, tmp_path / "c", trust_pickle=True, progress=False)
+    dataset, motion = _train_and_sample(tmp_path / "c", 1, tmp_path / "run")
+    assert dataset.representation == "rot6d" and dataset.vertices == 25
+    assert motion.joints.shape == (1, 16, 24, 3) and np.isfinite(motion.joints).all()
+    bones = np.linalg.norm(
+        motion.joints - motion.joints[:, :, [max(p, 0) for p in SMPL24.parents]], axis=-1
+    )
+    rest = load_rest_joints()
+    expected = np.linalg.norm(rest - rest[[max(p, 0) for p in SMPL24.parents]], axis=-1)
+    np.testing.assert_allclose(bones[0, 0], expected, atol=1e-4)  # FK keeps the rest skeleton
+
+
+def test_a_bvh_cache_trains_and_samples_on_its_rig(tmp_path):
+    from test_bvh import BANDAI, require
+
+    folder = tmp_path / "bvh"
+    folder.mkdir()
+    for name in ("dataset-1_bow_active_001.bvh", "dataset-1_run_active_001.bvh"):
+        (folder / name).write_bytes(require(BANDAI / "ds1" / "data" / name).read_bytes())
+    prepare("bvh", folder, tmp_path / "c", progress=False)
+    dataset, motion = _train_and_sample(tmp_path / "c", 1, tmp_path / "run")
+    assert motion.skeleton.joint_names == dataset.skeleton.joint_names
+    assert motion.joints.shape == (1, 16, 21, 3) and motion.action == "bow"

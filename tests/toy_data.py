@@ -53,6 +53,7 @@ def small_generator_config(dataset: MotionDataset, **overrides) -> GeneratorConf
         vertices=dataset.vertices,
         channels=dataset.channels,
         persons=dataset.persons,
+        output=dataset.representation,
         frames=16,
         latent_channels=8,
         width=32,
