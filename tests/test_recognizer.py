@@ -336,6 +336,17 @@ def test_real_data_from_a_prepared_cache_uses_its_train_and_test_splits(tmp_path
         eval_cli._real_datasets(f"{tmp_path / 'c'}:train", 1)
 
 
+def test_training_on_a_cache_describes_its_arrays_by_shape(tmp_path):
+    _synthetic_cache(tmp_path / "c")
+    train, test = eval_cli._real_datasets(str(tmp_path / "c"), 1)
+    config = RecognitionConfig(epochs=1, iterations_per_epoch=1, **TINY)
+    train_recognizer(train, test, tmp_path / "r.safetensors", config)
+    info = json.loads((tmp_path / "r.json").read_text())
+    assert info["dataset_metadata"]["origins"] == {"array_shape": [len(train), 3]}
+    assert info["iterations_per_epoch"] == 1 and info["dataset_metadata"]["split"] == "train"
+    assert load_recognizer(tmp_path / "r.safetensors").class_names == train.class_names
+
+
 def test_bf16_training_learns_and_is_recorded(split, tmp_path):
     train, test = split
     config = RecognitionConfig(
@@ -346,3 +357,30 @@ def test_bf16_training_learns_and_is_recorded(split, tmp_path):
     assert all(np.isfinite(losses)) and losses[-1] < 0.5 * losses[0]
     assert report["training"]["bf16"] is True
     assert report["test_accuracy"] > 1.5 / len(train.class_names)  # well above chance
+
+
+# The 1P recogniser meets the 95 %; the 2P one is under-trained (47 % held out,
+# resources/README.md): its floor here only guards against a broken file or pipeline.
+@pytest.mark.parametrize("persons, floor", [(1, 0.95), (2, 0.3)])
+def test_shipped_recognizers_match_the_data_and_recognise_held_out_clips(persons, floor):
+    path = recognition.default_recognizer_path(persons)
+    assert path.is_file(), f"{path} is missing (resources/README.md has the command)"
+    recognizer = load_recognizer(path)
+    assert recognizer.persons == persons
+    assert recognizer.config.widths == STANDARD_WIDTHS
+    train = recognition.synthetic_dataset(persons, seed=0)
+    assert recognizer.info["dataset_hash"] == dataset_hash(train)
+    assert tuple(recognizer.class_names) == train.class_names
+    assert recognizer.info["test_accuracy"] >= floor
+    # Fresh held-out clips (seed 2: neither the training nor the reported test split).
+    held_out = recognition.synthetic_dataset(persons, seed=2, clips_per_action=2)
+    windows, labels, _ = clip_windows(held_out)
+    predictions = recognizer.predict(windows)
+    assert (predictions == labels.numpy()).mean() >= floor - 0.1
+
+
+def test_cli_refuses_a_bad_iterations_per_epoch(tmp_path, capsys):
+    args = _parse(["train-recognizer", "--iterations-per-epoch", "0", "--out", str(tmp_path)])
+    assert run_subcommand(args) == 2
+    assert "--iterations-per-epoch must be ≥ 1" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
