@@ -1,5 +1,6 @@
-"""Shared test set-up: a headless-safe Qt platform, hand-made motions, and a check that no
-VTK object (plotter, render window, renderer, actor) outlives a ``gui`` test."""
+"""Shared test set-up: a headless-safe Qt platform, hand-made motions, and checks that no
+app widget and no VTK object (plotter, render window, renderer, actor) outlives a ``gui``
+test."""
 
 from __future__ import annotations
 
@@ -60,6 +61,24 @@ def no_vtk_object_outlives_its_test(request):
         leaked = tracker.leaks()
         tracker.close_leaked()
     assert not leaked, f"{len(leaked)} VTK object(s) outlived the test:\n" + "\n".join(leaked)
+
+
+@pytest.fixture(autouse=True)
+def no_lab_widget_outlives_its_test(request):
+    """In ``gui`` tests: no top-level widget of the app (a window, a panel) is left once the
+    test's fixtures are torn down and Qt's pending deletions are done."""
+    if request.node.get_closest_marker("gui") is None:
+        yield
+        return
+    request.getfixturevalue("qapp")
+    yield
+    from PySide6.QtCore import QCoreApplication, QEvent
+    from PySide6.QtWidgets import QApplication
+
+    QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
+    left = [type(w).__name__ for w in QApplication.topLevelWidgets()
+            if type(w).__module__.startswith("app.")]  # fmt: skip
+    assert not left, f"{len(left)} app widget(s) outlived the test: {', '.join(left)}"
 
 
 @pytest.fixture

@@ -11,7 +11,6 @@ import pytest
 import shiboken6
 from PIL import Image
 from PySide6.QtCore import QCoreApplication, QEvent
-from PySide6.QtWidgets import QApplication
 
 from app.main_window import MainWindow
 from app.models import default_source, load_model
@@ -45,14 +44,6 @@ def main_state(sampler) -> AppState:
     state.set_model(sampler, default_source(PERSONS))
     state.set_action(ACTION)
     return state
-
-
-@pytest.fixture(autouse=True)
-def nothing_outlives_the_test(qapp):
-    yield
-    QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
-    left = [w for w in QApplication.topLevelWidgets() if isinstance(w, MainWindow | ComparePanel)]
-    assert not left, f"{len(left)} widget(s) leaked"
 
 
 @pytest.fixture

@@ -13,7 +13,6 @@ import json
 import pytest
 import shiboken6
 from PySide6.QtCore import QCoreApplication, QEvent
-from PySide6.QtWidgets import QApplication
 from toy_data import SMALL_D_WIDTHS, small_generator_config, toy_dataset, write_toy_cache
 
 from app.main_window import MainWindow
@@ -54,14 +53,6 @@ def factory(dataset):
 
     make.built = built
     return make
-
-
-@pytest.fixture(autouse=True)
-def nothing_outlives_the_test(qapp):
-    yield
-    QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
-    left = [w for w in QApplication.topLevelWidgets() if isinstance(w, MainWindow | TrainingPanel)]
-    assert not left, f"{len(left)} window(s) leaked"
 
 
 @pytest.fixture

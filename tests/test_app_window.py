@@ -41,14 +41,6 @@ def samplers():
     return {}
 
 
-@pytest.fixture(autouse=True)
-def no_window_outlives_its_test(qapp):
-    yield
-    QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
-    left = [w for w in QApplication.topLevelWidgets() if isinstance(w, MainWindow)]
-    assert not left, f"{len(left)} MainWindow(s) leaked"
-
-
 @pytest.fixture
 def lab(qtbot, tmp_path, samplers):
     """``lab(persons=2, **window_options)`` opens a window on a default model; closed and
