@@ -15,7 +15,7 @@ import torch
 from torch.nn.utils import parametrize
 
 from core.checkpoint import CheckpointError, load_model_files
-from core.models.generator import ActFormerGenerator, GeneratorConfig
+from core.models.generator import ActFormerGenerator, GeneratorConfig, SelfAttention
 from core.motion import Motion
 from core.prior import GaussianProcessPrior, LengthScaleSpectrum
 from core.representations import (
@@ -51,11 +51,15 @@ def bake_spectral_norm(module: torch.nn.Module) -> torch.nn.Module:
     """Replace spectral-norm parametrisations by their current (normalised) weights, in place.
 
     For inference only: the output is unchanged and no per-call normalisation is computed.
+    Attention layers then precompute their fused q/k/v projections (`SelfAttention.freeze`).
     """
     module.eval()
     for sub in module.modules():
         if parametrize.is_parametrized(sub, "weight"):
             parametrize.remove_parametrizations(sub, "weight", leave_parametrized=True)
+    for sub in module.modules():
+        if isinstance(sub, SelfAttention):
+            sub.freeze()
     return module
 
 

@@ -2,7 +2,7 @@ import pytest
 import torch
 
 from core.models.discriminator import DiscriminatorConfig, GraphDiscriminator
-from core.models.generator import ActFormerGenerator, GeneratorConfig
+from core.models.generator import ActFormerGenerator, GeneratorConfig, SelfAttention
 from core.skeleton import NTU25
 
 
@@ -19,6 +19,35 @@ def test_generator_parameter_counts_match_reference():
     assert n_params(two) == 1_358_075
     factored = n_params(ActFormerGenerator(GeneratorConfig(num_classes=26, persons=2)))
     assert abs(factored - 1_358_075) / 1_358_075 < 0.05
+
+
+def _reference_attention(attn: SelfAttention, x: torch.Tensor) -> torch.Tensor:
+    """Multi-head attention written out per head: softmax(q k^T / sqrt(d)) v, then proj."""
+    heads, d = attn.heads, x.shape[-1] // attn.heads
+    q, k, v = (layer(x) for layer in (attn.q, attn.k, attn.v))
+    outs = []
+    for h in range(heads):
+        sl = slice(h * d, (h + 1) * d)
+        scores = q[..., sl] @ k[..., sl].transpose(-1, -2) / d**0.5
+        outs.append(scores.softmax(-1) @ v[..., sl])
+    return attn.proj(torch.cat(outs, dim=-1))
+
+
+@pytest.mark.parametrize("tokens", [2, 5, 61])  # I-Former (short path) and T-Former lengths
+def test_self_attention_matches_per_head_formula_values_and_gradients(tokens):
+    torch.manual_seed(0)
+    attn = SelfAttention(GeneratorConfig(num_classes=3, width=40, heads=4)).eval()
+    x = torch.randn(6, tokens, 40, requires_grad=True)
+    got = attn(x)
+    (grad_got,) = torch.autograd.grad(got.square().sum(), x)
+    want = _reference_attention(attn, x)
+    (grad_want,) = torch.autograd.grad(want.square().sum(), x)
+    torch.testing.assert_close(got, want, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(grad_got, grad_want, atol=1e-4, rtol=1e-4)
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+        low = attn(x)
+    assert low.dtype == torch.bfloat16
+    torch.testing.assert_close(low.float(), want.detach(), atol=0.05, rtol=0.05)
 
 
 def test_discriminator_parameter_count_near_reference():
@@ -99,3 +128,28 @@ def test_discriminator_sees_motion_difference():
     x = torch.randn(1, 1, 60, 25, 3, requires_grad=True)
     d(x, torch.tensor([0])).sum().backward()
     assert x.grad.abs().sum() > 0
+
+
+def test_frozen_attention_gives_the_same_output_and_training_drops_it():
+    from core.sampling import bake_spectral_norm
+
+    torch.manual_seed(0)
+    cfg = GeneratorConfig(num_classes=3, persons=2, width=40, heads=4, frames=8)
+    gen = ActFormerGenerator(cfg).eval()
+    z, labels = torch.randn(2, 8, cfg.latent_channels), torch.tensor([0, 2])
+    with torch.no_grad():
+        before = gen(z, labels)
+    attn = gen.tformers[0].attn
+    with pytest.raises(ValueError, match="bake the spectral norm"):
+        attn.freeze()
+    bake_spectral_norm(gen)
+    assert attn.frozen_qkv_weight is not None
+    with torch.no_grad():
+        torch.testing.assert_close(gen(z, labels), before, atol=1e-6, rtol=1e-6)
+        attn.q.weight.mul_(2)  # a frozen layer keeps its precomputed projection ...
+        frozen = gen(z, labels)
+        gen.train()  # ... until training mode drops it
+        assert attn.frozen_qkv_weight is None
+        gen.eval()
+        assert not torch.allclose(gen(z, labels), frozen)
+    assert "frozen_qkv_weight" not in "".join(gen.state_dict())

@@ -17,13 +17,14 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 from torch.nn.attention import SDPBackend, sdpa_kernel
+from torch.nn.utils import parametrize
 from torch.nn.utils.parametrizations import spectral_norm
 
 PositionalEncoding = Literal["factored", "independent", "sinusoidal"]
 Interaction = Literal["iformer", "concat"]
 OutputKind = Literal["limbs", "rot6d"]
 
-SHORT_SEQUENCE = 8  # attention over at most this many tokens uses the math kernel
+SHORT_SEQUENCE = 8  # attention over at most this many tokens uses `short_attention`
 
 
 @dataclass
@@ -95,28 +96,80 @@ class SelfAttention(nn.Module):
         self.k = _linear(cfg, cfg.width, cfg.width)
         self.v = _linear(cfg, cfg.width, cfg.width)
         self.proj = _linear(cfg, cfg.width, cfg.width)
+        # the fused q/k/v weight and bias, precomputed by `freeze` for inference
+        self.register_buffer("frozen_qkv_weight", None, persistent=False)
+        self.register_buffer("frozen_qkv_bias", None, persistent=False)
+
+    def _qkv(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """One ``(3·width, width)`` weight for the three projections (each keeps its own
+        spectral norm) and its bias."""
+        if self.frozen_qkv_weight is not None:
+            return self.frozen_qkv_weight, self.frozen_qkv_bias
+        weight = torch.cat([self.q.weight, self.k.weight, self.v.weight])
+        return weight, torch.cat([self.q.bias, self.k.bias, self.v.bias])
+
+    def freeze(self) -> None:
+        """Precompute the fused q/k/v projection once, for inference with fixed weights
+        (spectral norm already baked in). `unfreeze` or `train()` drops it."""
+        if any(parametrize.is_parametrized(m, "weight") for m in (self.q, self.k, self.v)):
+            raise ValueError("freeze() needs plain weights: bake the spectral norm first")
+        with torch.no_grad():
+            self.frozen_qkv_weight, self.frozen_qkv_bias = (t.clone() for t in self._qkv())
+
+    def unfreeze(self) -> None:
+        self.frozen_qkv_weight = self.frozen_qkv_bias = None
+
+    def train(self, mode: bool = True) -> SelfAttention:
+        if mode:
+            self.unfreeze()
+        return super().train(mode)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b, s, w = x.shape
+        weight, bias = self._qkv()
+        q, k, v = (
+            t.view(b, s, self.heads, w // self.heads)
+            for t in F.linear(x, weight, bias).split(w, -1)
+        )  # each (b, s, heads, w / heads)
+        if s <= SHORT_SEQUENCE:
+            y = short_attention(q, k, v)
+        else:
+            y = _fused_attention(q, k, v)
+        return self.proj(y.reshape(b, s, w))
 
-        def split(t: torch.Tensor) -> torch.Tensor:  # (b, s, w) -> (b, heads, s, w / heads)
-            return t.view(b, s, self.heads, w // self.heads).transpose(1, 2)
 
-        # One matmul for the three projections (each keeps its own spectral norm).
-        weight = torch.cat([self.q.weight, self.k.weight, self.v.weight])
-        bias = torch.cat([self.q.bias, self.k.bias, self.v.bias])
-        q, k, v = (split(t) for t in F.linear(x, weight, bias).split(w, dim=-1))
-        # Over a handful of persons (the I-Former) the plain "math" kernel beats the fused one.
-        backend = SDPBackend.MATH if s <= SHORT_SEQUENCE else SDPBackend.FLASH_ATTENTION
-        # The CPU kernel's bfloat16 backward is several times slower than its float32 one:
-        # when gradients are needed, the attention core runs in float32.
-        upcast = torch.is_grad_enabled() and q.device.type == "cpu" and q.dtype != torch.float32
-        with sdpa_kernel([backend, SDPBackend.MATH]):
-            if upcast:
-                y = F.scaled_dot_product_attention(q.float(), k.float(), v.float()).to(q.dtype)
-            else:
-                y = F.scaled_dot_product_attention(q, k, v)
-        return self.proj(y.transpose(1, 2).reshape(b, s, w))
+def short_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Softmax attention over a few tokens, in the ``(b, s, heads, d)`` layout, in float32.
+
+    For the I-Former's 2–5 persons, broadcast products beat a batched matmul: no
+    ``(b, heads, s, d)`` layout copies, and float32 element-wise work is faster than bfloat16
+    on the CPU. Returns ``(b, s, heads, d)`` in ``q``'s dtype.
+    """
+    dtype = q.dtype
+    q, k, v = q.float(), k.float(), v.float()
+    scores = (q[:, :, None] * k[:, None]).sum(-1) * (q.shape[-1] ** -0.5)  # (b, s_q, s_k, heads)
+    weights = scores.softmax(dim=2)
+    return (weights[..., None] * v[:, None]).sum(2).to(dtype)
+
+
+def _fused_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """``scaled_dot_product_attention`` over the time axis; ``(b, s, heads, d)`` in and out.
+
+    On the CPU, the fused kernel serves inference; when gradients are needed the core runs
+    in float32 with the math kernel: the fused kernel's backward, and every bfloat16
+    backward, are several times slower there (``docs/performance.md``). Other devices pick
+    their own kernel.
+    """
+    q, k, v = (t.transpose(1, 2) for t in (q, k, v))
+    dtype = q.dtype
+    if q.device.type != "cpu":
+        return F.scaled_dot_product_attention(q, k, v).transpose(1, 2)
+    if torch.is_grad_enabled():
+        with sdpa_kernel([SDPBackend.MATH]):
+            y = F.scaled_dot_product_attention(q.float(), k.float(), v.float())
+        return y.to(dtype).transpose(1, 2)
+    with sdpa_kernel([SDPBackend.FLASH_ATTENTION, SDPBackend.MATH]):
+        return F.scaled_dot_product_attention(q, k, v).transpose(1, 2)
 
 
 class TransformerBlock(nn.Module):
