@@ -53,6 +53,13 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--bf16", action="store_true", help="bfloat16 autocast")
     t.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:1 ...")
     t.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    t.add_argument(
+        "--d-filter-norm",
+        choices=("stack", "per-joint"),
+        default="stack",
+        help="spectral norm of the discriminator's per-joint filters: over all joints stacked "
+        "(the authors' code) or per joint (see docs/training.md)",
+    )
     ablation = t.add_argument_group("ablations (paper Tables 3-5)")
     ablation.add_argument("--positional-encoding", default="factored",
                           choices=("factored", "independent", "sinusoidal"))  # fmt: skip
@@ -147,6 +154,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             device=args.device,
             prior=args.prior,
             single_length_scale=args.single_length_scale,
+            d_filter_norm=args.d_filter_norm,
         )
         generator_config = GeneratorConfig(
             num_classes=dataset.num_classes,

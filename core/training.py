@@ -68,6 +68,7 @@ class TrainingConfig:
     device: str = "auto"
     prior: str = "gp"  # or "gaussian" (ablation)
     single_length_scale: float | None = None  # one length-scale for all channels (ablation)
+    d_filter_norm: str = "stack"  # spectral norm of D's per-joint filters: "stack" | "per-joint"
 
     def __post_init__(self) -> None:
         self.betas = tuple(float(b) for b in self.betas)  # YAML/JSON ints break Adam
@@ -162,6 +163,7 @@ class Trainer:
             edges=list(dataset.metadata.get("graph_edges", dataset.skeleton.bones)),
             channels=dataset.channels,
             persons=dataset.persons,
+            filter_norm=config.d_filter_norm,
             **({"widths": discriminator_widths} if discriminator_widths else {}),
         )
         self.generator = ActFormerGenerator(self.g_config).to(self.device)
@@ -385,6 +387,14 @@ class Trainer:
             raise CheckpointError(
                 f"{path}: generator config differs from this run's ({saved_cfg} vs "
                 f"{self.g_config.to_dict()})"
+            )
+        saved_d = meta.get("run", {}).get("discriminator")
+        if saved_d is not None:
+            saved_d = {"filter_norm": "stack", **saved_d}  # runs from before the option existed
+        if saved_d is not None and saved_d != self.d_config.to_dict():
+            raise CheckpointError(
+                f"{path}: discriminator config differs from this run's ({saved_d} vs "
+                f"{self.d_config.to_dict()})"
             )
         layout = meta["layout"]
         state = {k: unflatten_state(tensors, v) for k, v in layout.items()}

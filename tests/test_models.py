@@ -1,7 +1,12 @@
 import pytest
 import torch
 
-from core.models.discriminator import DiscriminatorConfig, GraphDiscriminator
+from core.models.discriminator import (
+    BlockSpectralNorm,
+    DiscriminatorConfig,
+    GraphDiscriminator,
+    GraphTemporalConv,
+)
 from core.models.generator import ActFormerGenerator, GeneratorConfig, SelfAttention
 from core.skeleton import NTU25
 
@@ -153,3 +158,46 @@ def test_frozen_attention_gives_the_same_output_and_training_drops_it():
         gen.eval()
         assert not torch.allclose(gen(z, labels), frozen)
     assert "frozen_qkv_weight" not in "".join(gen.state_dict())
+
+
+def test_block_spectral_norm_gives_each_block_unit_spectral_norm():
+    torch.manual_seed(0)
+    weight = torch.randn(5 * 6, 4) * torch.arange(1, 6).repeat_interleave(6)[:, None]
+    norm = BlockSpectralNorm(weight, blocks=5)
+    for _ in range(30):  # training-mode calls run the power iteration
+        normed = norm(weight)
+    blocks = normed.view(5, 6, 4)
+    torch.testing.assert_close(torch.linalg.matrix_norm(blocks, ord=2), torch.ones(5))
+    # the whole stack's norm is then above 1, whereas "stack" would make it exactly 1
+    assert torch.linalg.matrix_norm(normed, ord=2) > 1.5
+    norm.eval()  # eval mode reuses the vectors: same output
+    torch.testing.assert_close(norm(weight), normed)
+    with pytest.raises(ValueError, match="does not split into 7 blocks"):
+        BlockSpectralNorm(weight, blocks=7)
+
+
+@pytest.mark.parametrize("filter_norm", ["stack", "per-joint"])
+def test_discriminator_filter_norms_bound_the_filters_as_documented(filter_norm):
+    cfg = DiscriminatorConfig(
+        num_classes=4, vertices=25, edges=list(NTU25.bones), filter_norm=filter_norm
+    )
+    d = GraphDiscriminator(cfg)
+    layer = d.layers[1]
+    assert isinstance(layer, GraphTemporalConv)
+    for _ in range(20):
+        w = layer.filters.weight
+    v_in = layer.mixing.shape[2]
+    per_joint = torch.linalg.matrix_norm(w.detach().view(v_in, -1, w.shape[1]), ord=2)
+    whole = torch.linalg.matrix_norm(w.detach(), ord=2)
+    if filter_norm == "stack":
+        assert abs(whole.item() - 1) < 0.05 and per_joint.max() < 0.9
+    else:
+        # a power-iteration estimate of σ: within a few per cent after 35 iterations
+        torch.testing.assert_close(per_joint, torch.ones(v_in), atol=0.05, rtol=0)
+        assert whole > 1.5
+    assert sum(p.numel() for p in d.parameters()) == sum(
+        p.numel()
+        for p in GraphDiscriminator(DiscriminatorConfig(4, 25, list(NTU25.bones))).parameters()
+    )
+    with pytest.raises(ValueError, match="filter_norm must be"):
+        DiscriminatorConfig(num_classes=4, vertices=25, filter_norm="global")

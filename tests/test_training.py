@@ -146,6 +146,21 @@ def test_resume_rejects_other_model(tmp_path):
         other.resume()
 
 
+def test_per_joint_filter_norm_trains_resumes_and_is_checked_on_resume(tmp_path):
+    straight = make_trainer(tmp_path / "a", iterations=4, d_filter_norm="per-joint")
+    straight.run()
+    first = make_trainer(tmp_path / "b", iterations=2, d_filter_norm="per-joint")
+    first.run()
+    resumed = make_trainer(tmp_path / "b", iterations=4, d_filter_norm="per-joint")
+    resumed.resume()
+    resumed.run()
+    for key, value in straight.discriminator.state_dict().items():
+        assert torch.equal(value, resumed.discriminator.state_dict()[key]), key
+    other = make_trainer(tmp_path / "b", iterations=6)  # the default: "stack"
+    with pytest.raises(ValueError, match="discriminator config differs.*per-joint"):
+        other.resume()
+
+
 def test_baked_sampler_matches_trained_generator(tmp_path):
     trainer = make_trainer(tmp_path, iterations=1)
     trainer.run()

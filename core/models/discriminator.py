@@ -11,19 +11,30 @@ joints (grouped convolutions are slow on CPU).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import Literal
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.nn.utils import parametrize
 from torch.nn.utils.parametrizations import spectral_norm
 
 from core.skeleton import adjacency_from_edges, coarsening_pyramid, hop_partitions
 
+FilterNorm = Literal["stack", "per-joint"]
+
 
 @dataclass
 class DiscriminatorConfig:
-    """``edges`` is the vertex graph of the representation (root/translation included)."""
+    """``edges`` is the vertex graph of the representation (root/translation included).
+
+    ``filter_norm`` says how spectral norm treats the per-joint temporal filters: ``"stack"``
+    divides all joints' filters by the top singular value of their stacked matrix (what
+    `torch.nn.utils.parametrizations.spectral_norm` does to a grouped convolution, as in the
+    authors' code); ``"per-joint"`` divides each input joint's filters by their own, which
+    is the spectral norm of the layer's block-diagonal map (``docs/training.md``).
+    """
 
     num_classes: int
     vertices: int
@@ -32,12 +43,17 @@ class DiscriminatorConfig:
     persons: int = 1
     widths: tuple[int, ...] = (32, 64, 128, 256, 512)
     use_spectral_norm: bool = True
+    filter_norm: FilterNorm = "stack"
 
     def __post_init__(self) -> None:
         self.edges = [tuple(int(v) for v in e) for e in self.edges]
         self.widths = tuple(self.widths)
         if len(self.widths) != 5:
             raise ValueError(f"discriminator needs 5 layer widths, got {self.widths}")
+        if self.filter_norm not in ("stack", "per-joint"):
+            raise ValueError(
+                f"filter_norm must be 'stack' or 'per-joint', got {self.filter_norm!r}"
+            )
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -48,6 +64,43 @@ class DiscriminatorConfig:
 
 def _maybe_sn(module: nn.Module, enabled: bool) -> nn.Module:
     return spectral_norm(module) if enabled else module
+
+
+class BlockSpectralNorm(nn.Module):
+    """Parametrisation: a ``(blocks·rows, cols)`` weight with each ``(rows, cols)`` block
+    divided by its own largest singular value.
+
+    One power iteration per training-mode call, as `spectral_norm` does, with the vectors
+    kept as buffers (``u (blocks, rows)``, ``v (blocks, cols)``) and σ computed in float32.
+    """
+
+    def __init__(self, weight: torch.Tensor, blocks: int, eps: float = 1e-12) -> None:
+        super().__init__()
+        if weight.dim() != 2 or weight.shape[0] % blocks:
+            raise ValueError(f"weight {tuple(weight.shape)} does not split into {blocks} blocks")
+        self.blocks, self.eps = blocks, eps
+        rows, cols = weight.shape[0] // blocks, weight.shape[1]
+        self.register_buffer("_u", F.normalize(weight.new_empty(blocks, rows).normal_(), dim=1))
+        self.register_buffer("_v", F.normalize(weight.new_empty(blocks, cols).normal_(), dim=1))
+        with torch.no_grad():
+            for _ in range(15):  # converge the vectors before the first use
+                self._power_iteration(weight.view(blocks, rows, cols).float())
+
+    def _power_iteration(self, w: torch.Tensor) -> None:
+        v = torch.bmm(w.transpose(1, 2), self._u[..., None])[..., 0]
+        self._v.copy_(F.normalize(v, dim=1, eps=self.eps))
+        u = torch.bmm(w, self._v[..., None])[..., 0]
+        self._u.copy_(F.normalize(u, dim=1, eps=self.eps))
+
+    def forward(self, weight: torch.Tensor) -> torch.Tensor:
+        with torch.autocast(weight.device.type, enabled=False):
+            w = weight.float().view(self.blocks, -1, weight.shape[1])
+            if self.training:
+                with torch.no_grad():
+                    self._power_iteration(w)
+            u, v = self._u.clone(), self._v.clone()
+            sigma = torch.einsum("br,brc,bc->b", u, w, v)  # (blocks,)
+            return (w / sigma[:, None, None]).view_as(weight).to(weight.dtype)
 
 
 class _Weight(nn.Module):
@@ -70,7 +123,14 @@ class GraphTemporalConv(nn.Module):
     """
 
     def __init__(
-        self, n_in: int, n_out: int, mixing: np.ndarray, kernel: int, stride: int, sn: bool
+        self,
+        n_in: int,
+        n_out: int,
+        mixing: np.ndarray,
+        kernel: int,
+        stride: int,
+        sn: bool,
+        filter_norm: FilterNorm = "stack",
     ) -> None:
         super().__init__()
         k, v_out, v_in = mixing.shape
@@ -78,7 +138,12 @@ class GraphTemporalConv(nn.Module):
         self.n_out, self.partitions = n_out, k
         self.register_buffer("mixing", torch.from_numpy(mixing).float())
         # one (n_in·kernel → n_out) filter per partition and input joint
-        self.filters = _maybe_sn(_Weight(v_in * k * n_out, n_in * kernel), sn)
+        self.filters = _Weight(v_in * k * n_out, n_in * kernel)
+        if sn and filter_norm == "per-joint":
+            norm = BlockSpectralNorm(self.filters.weight, blocks=v_in)
+            parametrize.register_parametrization(self.filters, "weight", norm)
+        else:
+            self.filters = _maybe_sn(self.filters, sn)
         self.bias = nn.Parameter(torch.zeros(n_out, 1))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -115,7 +180,7 @@ class GraphDiscriminator(nn.Module):
     def __init__(self, cfg: DiscriminatorConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        sn = cfg.use_spectral_norm
+        sn, fn = cfg.use_spectral_norm, cfg.filter_norm
         adjacency = adjacency_from_edges(cfg.vertices, cfg.edges)
         pyramid = coarsening_pyramid(adjacency)
         if len(pyramid) < 2:
@@ -128,10 +193,10 @@ class GraphDiscriminator(nn.Module):
         n_in = 2 * cfg.persons * cfg.channels
         self.layers = nn.ModuleList(
             [
-                GraphTemporalConv(n_in, w[0], part_fine, kernel=5, stride=1, sn=sn),
-                GraphTemporalConv(w[0], w[1], fine.pooling @ part_fine, 4, 2, sn),
-                GraphTemporalConv(w[1], w[2], mid.pooling @ part_mid, 4, 2, sn),
-                GraphTemporalConv(w[2], w[3], part_coarse, 4, 2, sn),
+                GraphTemporalConv(n_in, w[0], part_fine, 5, 1, sn, fn),
+                GraphTemporalConv(w[0], w[1], fine.pooling @ part_fine, 4, 2, sn, fn),
+                GraphTemporalConv(w[1], w[2], mid.pooling @ part_mid, 4, 2, sn, fn),
+                GraphTemporalConv(w[2], w[3], part_coarse, 4, 2, sn, fn),
             ]
         )
         self.coarse_vertices = part_coarse.shape[-1]
