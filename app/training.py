@@ -36,7 +36,13 @@ from PySide6.QtCore import (
     Slot,
 )
 
-from core.training import TRAINING_STATE, Progress, Trainer, TrainingConfig
+from core.training import (
+    TRAINING_STATE,
+    Progress,
+    Trainer,
+    TrainingConfig,
+    saved_training_settings,
+)
 
 
 class TrainingStatus(StrEnum):
@@ -112,7 +118,7 @@ def default_trainer_factory(request: TrainingRequest) -> Trainer:
     extra = info.get("extra", {})
     data = run_data(info, request.data)
     dataset = load_dataset(data, int(info["persons"]), seed=int(extra.get("seed", 0)))
-    saved = {k: v for k, v in info.get("training", {}).items() if k in _CONFIG_FIELDS}
+    saved = saved_training_settings(info)
     return Trainer(
         dataset,
         request.out_dir,
@@ -120,9 +126,6 @@ def default_trainer_factory(request: TrainingRequest) -> Trainer:
         GeneratorConfig(**info["generator"]),
         tuple(info.get("discriminator", {}).get("widths", ())) or None,
     )
-
-
-_CONFIG_FIELDS = set(TrainingConfig.__dataclass_fields__)
 
 
 def run_data(info: dict, fallback: str) -> str:

@@ -7,6 +7,7 @@ nothing partial (files are written atomically).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from pathlib import Path
@@ -55,10 +56,11 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     t.add_argument(
         "--d-filter-norm",
-        choices=("stack", "per-joint"),
-        default="stack",
-        help="spectral norm of the discriminator's per-joint filters: over all joints stacked "
-        "(the authors' code) or per joint (see docs/training.md)",
+        choices=("per-joint", "stack"),
+        default=None,
+        help="spectral norm of the discriminator's per-joint filters: per joint (new runs' "
+        "default) or over all joints stacked (the authors' code); see docs/training.md. "
+        "--resume keeps the run's own setting",
     )
     ablation = t.add_argument_group("ablations (paper Tables 3-5)")
     ablation.add_argument("--positional-encoding", default="factored",
@@ -116,6 +118,17 @@ def cmd_actions(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_info(out: Path) -> dict:
+    """``out/run.json`` of an existing run, or ``{}`` when there is none (older runs)."""
+    path = out / "run.json"
+    if not path.exists():
+        return {}
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise UsageError(f"{path}: cannot read the run description ({exc})") from None
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     import torch
     import torch.distributed as dist
@@ -123,7 +136,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     from core.data.dataset import load_dataset
     from core.models.generator import GeneratorConfig
-    from core.training import TRAINING_STATE, Trainer, TrainingConfig
+    from core.training import TRAINING_STATE, Trainer, TrainingConfig, saved_training_settings
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -141,6 +154,10 @@ def cmd_train(args: argparse.Namespace) -> int:
             torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", "0")))
     try:
         dataset = load_dataset(args.data, args.persons, seed=0)
+        filter_norm = args.d_filter_norm
+        if filter_norm is None:
+            saved = _run_info(out) if args.resume else {}
+            filter_norm = saved_training_settings(saved)["d_filter_norm"] if saved else None
         config = TrainingConfig(
             iterations=args.iterations if args.iterations is not None else 20000,
             batch_size=args.batch_size,
@@ -154,7 +171,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             device=args.device,
             prior=args.prior,
             single_length_scale=args.single_length_scale,
-            d_filter_norm=args.d_filter_norm,
+            **({"d_filter_norm": filter_norm} if filter_norm else {}),
         )
         generator_config = GeneratorConfig(
             num_classes=dataset.num_classes,

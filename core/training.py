@@ -68,7 +68,8 @@ class TrainingConfig:
     device: str = "auto"
     prior: str = "gp"  # or "gaussian" (ablation)
     single_length_scale: float | None = None  # one length-scale for all channels (ablation)
-    d_filter_norm: str = "stack"  # spectral norm of D's per-joint filters: "stack" | "per-joint"
+    # spectral norm of D's per-joint filters: "per-joint" or "stack" (docs/training.md)
+    d_filter_norm: str = "per-joint"
 
     def __post_init__(self) -> None:
         self.betas = tuple(float(b) for b in self.betas)  # YAML/JSON ints break Adam
@@ -76,6 +77,26 @@ class TrainingConfig:
             raise ValueError(f"loss must be 'hinge' or 'wgan-gp', got {self.loss!r}")
         if self.batch_size < 1 or self.d_steps < 1 or self.iterations < 0:
             raise ValueError("batch_size and d_steps must be ≥ 1, iterations ≥ 0")
+        if self.d_filter_norm not in ("per-joint", "stack"):
+            raise ValueError(
+                f"d_filter_norm must be 'per-joint' or 'stack', got {self.d_filter_norm!r}"
+            )
+
+
+# Runs saved before `d_filter_norm` existed trained their discriminator with this one.
+LEGACY_FILTER_NORM = "stack"
+
+
+def saved_training_settings(run_info: dict) -> dict:
+    """The `TrainingConfig` fields a run folder's ``run.json`` records (unknown keys
+    dropped; a run from before the filter-norm option gets `LEGACY_FILTER_NORM`)."""
+    fields = {
+        k: v
+        for k, v in run_info.get("training", {}).items()
+        if k in TrainingConfig.__dataclass_fields__
+    }
+    fields.setdefault("d_filter_norm", LEGACY_FILTER_NORM)
+    return fields
 
 
 @dataclass
@@ -390,7 +411,7 @@ class Trainer:
             )
         saved_d = meta.get("run", {}).get("discriminator")
         if saved_d is not None:
-            saved_d = {"filter_norm": "stack", **saved_d}  # runs from before the option existed
+            saved_d = {"filter_norm": LEGACY_FILTER_NORM, **saved_d}
         if saved_d is not None and saved_d != self.d_config.to_dict():
             raise CheckpointError(
                 f"{path}: discriminator config differs from this run's ({saved_d} vs "

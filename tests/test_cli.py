@@ -114,3 +114,20 @@ def test_missing_output_folder(model, tmp_path):
 def test_train_refuses_to_overwrite_and_requires_state_for_resume(tmp_path):
     result = run_main("train", "--out", tmp_path / "run", "--resume")
     assert result.returncode == 2 and "--resume" in result.stderr
+
+
+def test_train_resume_keeps_the_runs_discriminator_norm_and_refuses_another(tmp_path):
+    run = tmp_path / "run"
+    common = ("train", "--data", "synthetic", "--persons", 1, "--batch-size", 2,
+              "--checkpoint-every", 1, "--threads", 1, "--out", run)  # fmt: skip
+    first = run_main(*common, "--iterations", 1, "--d-filter-norm", "stack")
+    assert first.returncode == 0, first.stderr
+    info = json.loads((run / "run.json").read_text())
+    assert info["discriminator"]["filter_norm"] == "stack"
+    del info["training"]["d_filter_norm"]  # as a run saved before the option existed
+    (run / "run.json").write_text(json.dumps(info))
+    resumed = run_main(*common, "--iterations", 2, "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    other = run_main(*common, "--iterations", 3, "--resume", "--d-filter-norm", "per-joint")
+    assert other.returncode == 2
+    assert "discriminator config differs" in other.stderr and "per-joint" in other.stderr

@@ -7,7 +7,13 @@ from toy_data import SMALL_D_WIDTHS, small_generator_config, toy_dataset
 from core.checkpoint import load_tensors
 from core.data.windows import WindowSampler, ping_pong_indices
 from core.sampling import MotionSampler
-from core.training import TRAINING_STATE, Trainer, TrainingConfig, TrainingDiverged
+from core.training import (
+    TRAINING_STATE,
+    Trainer,
+    TrainingConfig,
+    TrainingDiverged,
+    saved_training_settings,
+)
 
 
 def make_trainer(out, iterations, dataset=None, **config):
@@ -146,19 +152,26 @@ def test_resume_rejects_other_model(tmp_path):
         other.resume()
 
 
-def test_per_joint_filter_norm_trains_resumes_and_is_checked_on_resume(tmp_path):
-    straight = make_trainer(tmp_path / "a", iterations=4, d_filter_norm="per-joint")
+def test_filter_norm_default_resume_check_and_legacy_runs(tmp_path):
+    assert TrainingConfig().d_filter_norm == "per-joint"
+    straight = make_trainer(tmp_path / "a", iterations=4, d_filter_norm="stack")
     straight.run()
-    first = make_trainer(tmp_path / "b", iterations=2, d_filter_norm="per-joint")
+    first = make_trainer(tmp_path / "b", iterations=2, d_filter_norm="stack")
     first.run()
-    resumed = make_trainer(tmp_path / "b", iterations=4, d_filter_norm="per-joint")
+    resumed = make_trainer(tmp_path / "b", iterations=4, d_filter_norm="stack")
     resumed.resume()
     resumed.run()
     for key, value in straight.discriminator.state_dict().items():
         assert torch.equal(value, resumed.discriminator.state_dict()[key]), key
-    other = make_trainer(tmp_path / "b", iterations=6)  # the default: "stack"
-    with pytest.raises(ValueError, match="discriminator config differs.*per-joint"):
+    other = make_trainer(tmp_path / "b", iterations=6)  # the default: "per-joint"
+    with pytest.raises(ValueError, match="discriminator config differs.*stack"):
         other.resume()
+    # a run.json from before the option existed means "stack"
+    info = json.loads((tmp_path / "b" / "run.json").read_text())
+    del info["training"]["d_filter_norm"]
+    assert saved_training_settings(info)["d_filter_norm"] == "stack"
+    with pytest.raises(ValueError, match="d_filter_norm must be"):
+        TrainingConfig(d_filter_norm="global")
 
 
 def test_baked_sampler_matches_trained_generator(tmp_path):
