@@ -100,6 +100,7 @@ def main(argv: list[str] | None = None) -> dict:
         "g_params": g_params,
         "d_params": d_params,
         "bf16": args.bf16,
+        "d_filter_norm": config.d_filter_norm,
         **machine_facts(device),
     }
     emit(result)

@@ -29,11 +29,12 @@ FilterNorm = Literal["stack", "per-joint"]
 class DiscriminatorConfig:
     """``edges`` is the vertex graph of the representation (root/translation included).
 
-    ``filter_norm`` says how spectral norm treats the per-joint temporal filters: ``"stack"``
-    divides all joints' filters by the top singular value of their stacked matrix (what
-    `torch.nn.utils.parametrizations.spectral_norm` does to a grouped convolution, as in the
-    authors' code); ``"per-joint"`` divides each input joint's filters by their own, which
-    is the spectral norm of the layer's block-diagonal map (``docs/training.md``).
+    ``filter_norm`` says how spectral norm treats the per-joint temporal filters:
+    ``"per-joint"`` divides each input joint's filters by their own top singular value, the
+    spectral norm of the layer's block-diagonal map; ``"stack"`` divides all joints' filters
+    by that of their stacked matrix (what `torch.nn.utils.parametrizations.spectral_norm`
+    does to a grouped convolution, as in the authors' code), which leaves the discriminator
+    nearly blind (``docs/training.md``).
     """
 
     num_classes: int
@@ -43,7 +44,7 @@ class DiscriminatorConfig:
     persons: int = 1
     widths: tuple[int, ...] = (32, 64, 128, 256, 512)
     use_spectral_norm: bool = True
-    filter_norm: FilterNorm = "stack"
+    filter_norm: FilterNorm = "per-joint"
 
     def __post_init__(self) -> None:
         self.edges = [tuple(int(v) for v in e) for e in self.edges]
@@ -130,7 +131,7 @@ class GraphTemporalConv(nn.Module):
         kernel: int,
         stride: int,
         sn: bool,
-        filter_norm: FilterNorm = "stack",
+        filter_norm: FilterNorm = "per-joint",
     ) -> None:
         super().__init__()
         k, v_out, v_in = mixing.shape
