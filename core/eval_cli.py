@@ -45,6 +45,19 @@ def add_evaluation_subcommands(sub: argparse._SubParsersAction) -> None:
         "clips, e.g. windows / batch)",
     )
     t.add_argument("--seed", type=int, default=0)
+    t.add_argument(
+        "--dropout",
+        type=float,
+        default=0.5,
+        help="dropout in ST-GCN blocks 2-10 (the standard network's 0.5 by default)",
+    )
+    t.add_argument(
+        "--bn-recalibration-batches",
+        type=int,
+        default=8,
+        help="batches of training windows that re-estimate the batch-norm statistics after "
+        "training, dropout off (0: keep the running averages from training)",
+    )
     t.add_argument("--sqrt-class-sampling", action="store_true")
     t.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1 ...")
     t.add_argument(
@@ -158,6 +171,10 @@ def cmd_train_recognizer(args: argparse.Namespace) -> int:
         raise EvaluationUsageError("--epochs must be ≥ 0 and --batch ≥ 1")
     if args.iterations_per_epoch is not None and args.iterations_per_epoch < 1:
         raise EvaluationUsageError("--iterations-per-epoch must be ≥ 1")
+    if not 0.0 <= args.dropout < 1.0:
+        raise EvaluationUsageError(f"--dropout must be in [0, 1), got {args.dropout}")
+    if args.bn_recalibration_batches < 0:
+        raise EvaluationUsageError("--bn-recalibration-batches must be ≥ 0")
     out = Path(args.out)
     folder = out.parent if out.suffix in (".safetensors", ".json") else out
     if folder.exists() and not folder.is_dir():
@@ -175,6 +192,8 @@ def cmd_train_recognizer(args: argparse.Namespace) -> int:
         device=args.device,
         bf16=args.bf16,
         iterations_per_epoch=args.iterations_per_epoch,
+        bn_recalibration_batches=args.bn_recalibration_batches,
+        dropout=args.dropout,
     )
     report = train_recognizer(train, test, out, config, progress=True)
     path = recognizer_output_path(out, train)

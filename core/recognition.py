@@ -7,6 +7,10 @@ random 60-frame windows (`WindowSampler`: ping-pong extension of short clips, op
 square-root class sampling, a random person permutation per sample); an epoch is
 ``ceil(len(dataset) / batch)`` iterations. The run is deterministic given the seed (model
 initialisation and dropout use a forked torch RNG, so the caller's global state is untouched).
+After the last epoch the batch-norm statistics are re-estimated on fresh training windows
+with dropout off (`recalibrate_batch_norm`; ``bn_recalibration_batches``, 8 by default):
+the running averages gathered during training include dropout's extra variance and, on the
+synthetic 2-person data, are 2–11× what the evaluation meets.
 
 Held-out evaluation uses every non-overlapping 60-frame window of each test clip (a clip
 shorter than 60 frames gives one ping-pong-extended window); the reported accuracy is the
@@ -78,6 +82,9 @@ class RecognitionConfig:
     dropout: float = 0.5
     device: str = "cpu"
     bf16: bool = False  # bf16 autocast for the training passes (evaluation stays float32)
+    # batches of fresh training windows that re-estimate the batch-norm statistics after
+    # training, with dropout off (0: keep the running averages gathered during training)
+    bn_recalibration_batches: int = 8
 
     def __post_init__(self) -> None:
         self.milestones = tuple(int(m) for m in self.milestones)
@@ -89,6 +96,10 @@ class RecognitionConfig:
             raise ValueError(
                 f"epochs must be ≥ 0, batch_size and frames ≥ 1 (got {self.epochs}, "
                 f"{self.batch_size}, {self.frames})"
+            )
+        if self.bn_recalibration_batches < 0:
+            raise ValueError(
+                f"bn_recalibration_batches must be ≥ 0, got {self.bn_recalibration_batches}"
             )
         if self.iterations_per_epoch is not None and self.iterations_per_epoch < 1:
             raise ValueError(f"iterations_per_epoch must be ≥ 1, got {self.iterations_per_epoch}")
@@ -107,6 +118,40 @@ def make_optimizer(
     )
     sched = torch.optim.lr_scheduler.MultiStepLR(opt, list(config.milestones), config.gamma)
     return opt, sched
+
+
+@torch.no_grad()
+def recalibrate_batch_norm(
+    model: torch.nn.Module, sampler: WindowSampler, batches: int, batch_size: int
+) -> None:
+    """Replace every batch norm's running mean and variance by their averages over
+    ``batches`` batches from ``sampler``, computed with dropout off (weights unchanged).
+
+    During training each batch norm's running statistics see activations scaled by the
+    dropout before it; at evaluation time dropout is off and the activations' variance is
+    smaller, so the averages from training misplace the normalisation. Averaging the batch
+    statistics of a dropout-free pass over training windows (a cumulative average:
+    ``momentum=None``) gives the statistics the evaluation actually meets.
+    """
+    norms = [m for m in model.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]
+    if batches < 1 or not norms:
+        return
+    was_training = model.training
+    device = next(model.parameters()).device
+    momenta = [m.momentum for m in norms]
+    model.train()
+    for m in model.modules():
+        if isinstance(m, torch.nn.Dropout):
+            m.eval()
+    for m in norms:
+        m.reset_running_stats()
+        m.momentum = None
+    for _ in range(batches):
+        x, _ = sampler.sample(batch_size)
+        model(x.to(device).float())
+    for m, momentum in zip(norms, momenta, strict=True):
+        m.momentum = momentum
+    model.train(was_training)
 
 
 def dataset_hash(dataset: MotionDataset) -> str:
@@ -326,6 +371,16 @@ def train_recognizer(
                 on_epoch(entry)
         if bar is not None:
             bar.close()
+        recalibration = WindowSampler(
+            train,
+            frames=config.frames,
+            seed=config.seed + 2,
+            sqrt_class_sampling=config.sqrt_class_sampling,
+            permute_persons=config.permute_persons,
+        )
+        recalibrate_batch_norm(
+            model, recalibration, config.bn_recalibration_batches, config.batch_size
+        )
     recognizer = TrainedRecognizer(
         model.eval(), train.class_names, train.skeleton, train.persons, source=str(path)
     )

@@ -25,6 +25,7 @@ from core.recognition import (
     dataset_hash,
     load_recognizer,
     make_optimizer,
+    recalibrate_batch_norm,
     synthetic_split,
     train_recognizer,
 )
@@ -110,6 +111,39 @@ def test_lr_schedule_steps_once_at_10_and_50():
 
 
 # --- data --------------------------------------------------------------------------------
+
+
+class _FixedBatches:
+    """Stands in for a WindowSampler: hands out the given batches in order."""
+
+    def __init__(self, batches):
+        self.batches = list(batches)
+
+    def sample(self, batch_size):
+        x = self.batches.pop(0)
+        assert x.shape[0] == batch_size
+        return x, torch.zeros(batch_size, dtype=torch.int64)
+
+
+def test_batch_norm_recalibration_averages_dropout_free_batch_statistics():
+    torch.manual_seed(0)
+    model = torch.nn.Sequential(
+        torch.nn.Linear(4, 6), torch.nn.Dropout(0.5), torch.nn.BatchNorm1d(6)
+    )
+    model[2].running_var.fill_(50.0)  # as if gathered with dropout's extra variance
+    batches = [torch.randn(16, 4) * (1 + i) for i in range(3)]
+    with torch.no_grad():
+        pre = [model[0](x) for x in batches]  # what BN sees with dropout off
+    weights = [p.clone() for p in model.parameters()]
+    model.train()
+    recalibrate_batch_norm(model, _FixedBatches(batches), batches=3, batch_size=16)
+    bn = model[2]
+    expected_mean = torch.stack([h.mean(0) for h in pre]).mean(0)
+    expected_var = torch.stack([h.var(0, unbiased=True) for h in pre]).mean(0)
+    torch.testing.assert_close(bn.running_mean, expected_mean)
+    torch.testing.assert_close(bn.running_var, expected_var)
+    assert bn.momentum == 0.1 and model.training and model[1].training  # restored
+    assert all(torch.equal(a, b) for a, b in zip(weights, model.parameters(), strict=True))
 
 
 def test_clip_windows_are_non_overlapping_and_extend_short_clips(split):
