@@ -141,7 +141,7 @@ def recalibrate_batch_norm(
     momenta = [m.momentum for m in norms]
     model.train()
     for m in model.modules():
-        if isinstance(m, torch.nn.Dropout):
+        if isinstance(m, torch.nn.modules.dropout._DropoutNd):
             m.eval()
     for m in norms:
         m.reset_running_stats()

@@ -413,8 +413,16 @@ def test_shipped_recognizers_match_the_data_and_recognise_held_out_clips(persons
     assert (predictions == labels.numpy()).mean() >= floor - 0.1
 
 
-def test_cli_refuses_a_bad_iterations_per_epoch(tmp_path, capsys):
-    args = _parse(["train-recognizer", "--iterations-per-epoch", "0", "--out", str(tmp_path)])
+@pytest.mark.parametrize(
+    "flag, value, message",
+    [
+        ("--iterations-per-epoch", "0", "--iterations-per-epoch must be ≥ 1"),
+        ("--dropout", "1.5", "--dropout must be in [0, 1), got 1.5"),
+        ("--bn-recalibration-batches", "-1", "--bn-recalibration-batches must be ≥ 0"),
+    ],
+)
+def test_cli_refuses_bad_training_options(flag, value, message, tmp_path, capsys):
+    args = _parse(["train-recognizer", flag, value, "--out", str(tmp_path)])
     assert run_subcommand(args) == 2
-    assert "--iterations-per-epoch must be ≥ 1" in capsys.readouterr().err
+    assert message in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
