@@ -393,9 +393,8 @@ def test_bf16_training_learns_and_is_recorded(split, tmp_path):
     assert report["test_accuracy"] > 1.5 / len(train.class_names)  # well above chance
 
 
-# The 1P recogniser meets the 95 %; the 2P one is under-trained (47 % held out,
-# resources/README.md): its floor here only guards against a broken file or pipeline.
-@pytest.mark.parametrize("persons, floor", [(1, 0.95), (2, 0.3)])
+# Both shipped recognisers meet the 95 % on held-out synthetic clips.
+@pytest.mark.parametrize("persons, floor", [(1, 0.95), (2, 0.95)])
 def test_shipped_recognizers_match_the_data_and_recognise_held_out_clips(persons, floor):
     path = recognition.default_recognizer_path(persons)
     assert path.is_file(), f"{path} is missing (resources/README.md has the command)"
