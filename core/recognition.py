@@ -293,6 +293,16 @@ class TrainedRecognizer:
         return self.features(single, batch_size).reshape(n, p, -1)
 
 
+def _training_windows(train: MotionDataset, config: RecognitionConfig, seed: int) -> WindowSampler:
+    return WindowSampler(
+        train,
+        frames=config.frames,
+        seed=seed,
+        sqrt_class_sampling=config.sqrt_class_sampling,
+        permute_persons=config.permute_persons,
+    )
+
+
 def train_recognizer(
     train: MotionDataset,
     test: MotionDataset,
@@ -321,13 +331,7 @@ def train_recognizer(
     with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
         torch.manual_seed(config.seed)
         model = STGCNRecognizer(model_cfg).to(device)
-        sampler = WindowSampler(
-            train,
-            frames=config.frames,
-            seed=config.seed + 1,
-            sqrt_class_sampling=config.sqrt_class_sampling,
-            permute_persons=config.permute_persons,
-        )
+        sampler = _training_windows(train, config, seed=config.seed + 1)
         opt, sched = make_optimizer(model, config)
         bar = None
         if progress:
@@ -371,13 +375,7 @@ def train_recognizer(
                 on_epoch(entry)
         if bar is not None:
             bar.close()
-        recalibration = WindowSampler(
-            train,
-            frames=config.frames,
-            seed=config.seed + 2,
-            sqrt_class_sampling=config.sqrt_class_sampling,
-            permute_persons=config.permute_persons,
-        )
+        recalibration = _training_windows(train, config, seed=config.seed + 2)
         recalibrate_batch_norm(
             model, recalibration, config.bn_recalibration_batches, config.batch_size
         )
