@@ -5,7 +5,7 @@ one generator update, with the paper's generator (T = 60, C0 = 120, width 200, d
 discriminator (widths 32…512) on a random-but-valid NTU-25 data set::
 
     python -m bench.train_step --config ntu2p --batch 64 [--iterations 5] [--warmup 1]
-        [--bf16] [--device auto|cpu|cuda] [--threads N]
+        [--bf16] [--compile] [--device auto|cpu|cuda] [--threads N]
 
 Progress goes to stderr; the last line of stdout is one JSON object (``ms_per_iter`` is the
 median over the measured iterations).
@@ -40,6 +40,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--iterations", type=int, default=5, help="measured iterations")
     parser.add_argument("--warmup", type=int, default=1, help="unmeasured iterations first")
     parser.add_argument("--bf16", action="store_true", help="bfloat16 autocast")
+    parser.add_argument(
+        "--compile", action="store_true", help="torch.compile the generator (in the warm-up)"
+    )
     parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
     parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads")
     parser.add_argument("--clips-per-class", type=int, default=2)
@@ -63,6 +66,7 @@ def main(argv: list[str] | None = None) -> dict:
         iterations=args.warmup + args.iterations,
         batch_size=args.batch,
         bf16=args.bf16,
+        compile=args.compile,
         device=str(device),
         seed=args.seed,
     )
@@ -73,7 +77,7 @@ def main(argv: list[str] | None = None) -> dict:
         log(
             f"{bench.name}: G {g_params:,} params, D {d_params:,} params, batch {args.batch}, "
             f"{config.d_steps} D steps + 1 G step, {device}, {torch.get_num_threads()} threads"
-            f"{', bf16' if args.bf16 else ''}"
+            f"{', bf16' if args.bf16 else ''}{', compiled generator' if args.compile else ''}"
         )
         times = []
         for i in range(args.warmup + args.iterations):
@@ -100,6 +104,7 @@ def main(argv: list[str] | None = None) -> dict:
         "g_params": g_params,
         "d_params": d_params,
         "bf16": args.bf16,
+        "compile": args.compile,
         "d_filter_norm": config.d_filter_norm,
         **machine_facts(device),
     }

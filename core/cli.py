@@ -52,6 +52,9 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--sqrt-class-sampling", action="store_true")
     t.add_argument("--no-person-permutation", action="store_true")
     t.add_argument("--bf16", action="store_true", help="bfloat16 autocast")
+    t.add_argument(
+        "--compile", action="store_true", help="torch.compile the generator (~1 min first)"
+    )
     t.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:1 ...")
     t.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     t.add_argument(
@@ -168,6 +171,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             sqrt_class_sampling=args.sqrt_class_sampling,
             permute_persons=not args.no_person_permutation,
             bf16=args.bf16,
+            compile=args.compile,
             device=args.device,
             prior=args.prior,
             single_length_scale=args.single_length_scale,

@@ -70,6 +70,9 @@ class TrainingConfig:
     single_length_scale: float | None = None  # one length-scale for all channels (ablation)
     # spectral norm of D's per-joint filters: "per-joint" or "stack" (docs/training.md)
     d_filter_norm: str = "per-joint"
+    # torch.compile the generator (the discriminator stays eager: compiled, it is slower
+    # on the CPU; docs/performance.md). Same computation, ~1 min of compilation first.
+    compile: bool = False
 
     def __post_init__(self) -> None:
         self.betas = tuple(float(b) for b in self.betas)  # YAML/JSON ints break Adam
@@ -189,8 +192,14 @@ class Trainer:
         )
         self.generator = ActFormerGenerator(self.g_config).to(self.device)
         self.discriminator = GraphDiscriminator(self.d_config).to(self.device)
-        self.g_opt = torch.optim.Adam(self.generator.parameters(), config.lr, config.betas)
-        self.d_opt = torch.optim.Adam(self.discriminator.parameters(), config.lr, config.betas)
+        # the fused kernel is the same update as the default loop, several times faster
+        fused = self.device.type in ("cpu", "cuda")
+        self.g_opt = torch.optim.Adam(
+            self.generator.parameters(), config.lr, config.betas, fused=fused
+        )
+        self.d_opt = torch.optim.Adam(
+            self.discriminator.parameters(), config.lr, config.betas, fused=fused
+        )
         self.prior = GaussianProcessPrior(
             self.g_config.frames,
             self.g_config.latent_channels,
@@ -207,11 +216,16 @@ class Trainer:
         self.noise = torch.Generator().manual_seed(config.seed + 2)
         self.iteration = 0
         self._stop = False
-        self._g_train, self._d_train = self.generator, self.discriminator
+        # _g_fakes makes the discriminator steps' fakes, _g_train runs the generator step
+        self._g_fakes = self._compiled(self.generator)
+        self._g_train, self._d_train = self._g_fakes, self.discriminator
         if self.world > 1:
             ids = [self.device.index] if self.device.type == "cuda" else None
-            self._g_train = DistributedDataParallel(self.generator, device_ids=ids)
+            self._g_train = self._compiled(DistributedDataParallel(self.generator, device_ids=ids))
             self._d_train = DistributedDataParallel(self.discriminator, device_ids=ids)
+
+    def _compiled(self, module: torch.nn.Module) -> torch.nn.Module:
+        return torch.compile(module, dynamic=False) if self.config.compile else module
 
     def _check_compatible(self) -> None:
         ds, g = self.dataset, self.g_config
@@ -260,7 +274,7 @@ class Trainer:
         self.discriminator.train()
         z, fake_labels = self._noise(cfg.d_steps * b)
         with torch.no_grad(), self._autocast():
-            fakes = self.generator(self._my_slice_steps(z), self._my_slice_steps(fake_labels))
+            fakes = self._g_fakes(self._my_slice_steps(z), self._my_slice_steps(fake_labels))
         fakes = fakes.float()
         fake_labels = self._my_slice_steps(fake_labels)
         local = b // self.world

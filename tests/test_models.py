@@ -6,6 +6,7 @@ from core.models.discriminator import (
     DiscriminatorConfig,
     GraphDiscriminator,
     GraphTemporalConv,
+    temporal_windows,
 )
 from core.models.generator import ActFormerGenerator, GeneratorConfig, SelfAttention
 from core.skeleton import NTU25
@@ -201,3 +202,60 @@ def test_discriminator_filter_norms_bound_the_filters_as_documented(filter_norm)
     )
     with pytest.raises(ValueError, match="filter_norm must be"):
         DiscriminatorConfig(num_classes=4, vertices=25, filter_norm="global")
+
+
+def _reference_graph_conv(layer: GraphTemporalConv, x: torch.Tensor) -> torch.Tensor:
+    """Per input joint and partition: a plain conv1d over time, then the joint mixing.
+
+    ``x (N, V_in, C_in, T)`` → ``(N, V_out, C_out, T')``.
+    """
+    k, v_out, v_in = layer.mixing.shape
+    n, _, c_in, _ = x.shape
+    weight = layer.filters.weight.view(v_in, k, layer.n_out, c_in, layer.kernel)
+    out = 0
+    for v in range(v_in):
+        for part in range(k):
+            y = torch.nn.functional.conv1d(
+                x[:, v], weight[v, part], stride=layer.stride, padding=layer.padding
+            )  # (N, C_out, T')
+            out = out + layer.mixing[part, :, v, None, None, None].to(x.dtype) * y[None]
+    return out.permute(1, 0, 2, 3) + layer.bias.to(x.dtype)  # (N, V_out, C_out, T')
+
+
+@pytest.mark.parametrize("kernel, stride", [(5, 1), (4, 2)])
+def test_graph_conv_methods_match_per_joint_convolutions(kernel, stride):
+    torch.manual_seed(0)
+    mixing = torch.rand(2, 3, 4).numpy()  # K = 2 partitions, 4 joints pooled onto 3
+    layers = {
+        m: GraphTemporalConv(5, 6, mixing, kernel, stride, sn=False, method=m).double()
+        for m in ("conv", "matmul")
+    }
+    layers["matmul"].load_state_dict(layers["conv"].state_dict())
+    with torch.no_grad():
+        layers["conv"].bias.normal_()
+        layers["matmul"].bias.copy_(layers["conv"].bias)
+    x = torch.randn(3, 4, 5, 11, dtype=torch.float64, requires_grad=True)  # (N, V, C, T)
+    expected = _reference_graph_conv(layers["conv"], x)
+    layouts = {"conv": (0, 3, 1, 2), "matmul": (1, 2, 3, 0)}  # (N,T,V,C) and (V,C,T,N)
+    back = {"conv": (0, 2, 3, 1), "matmul": (3, 0, 1, 2)}  # to (N, V, C, T)
+    grads = []
+    for method, layer in layers.items():
+        out = layer(x.permute(*layouts[method]).contiguous()).permute(*back[method])
+        torch.testing.assert_close(out, expected)
+        grads.append(torch.autograd.grad(out.square().sum(), [x, layer.filters.weight]))
+    for a, b in zip(*grads, strict=True):
+        torch.testing.assert_close(a, b)
+
+
+@pytest.mark.parametrize(
+    "frames, kernel, stride, padding", [(7, 4, 2, 1), (12, 5, 1, 2), (9, 3, 3, 0)]
+)
+def test_temporal_windows_values_and_gradients(frames, kernel, stride, padding):
+    x = torch.randn(2, 3, frames, 4, dtype=torch.float64, requires_grad=True)  # (V, C, T, N)
+    windows = temporal_windows(x, kernel, stride, padding)
+    padded = torch.nn.functional.pad(x.transpose(2, 3), (padding, padding)).transpose(2, 3)
+    t_out = (frames + 2 * padding - kernel) // stride + 1
+    for tap in range(kernel):
+        for t in range(t_out):
+            assert torch.equal(windows[:, :, tap, t], padded[:, :, stride * t + tap])
+    assert torch.autograd.gradcheck(lambda t: temporal_windows(t, kernel, stride, padding), (x,))

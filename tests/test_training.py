@@ -215,3 +215,17 @@ def test_run_files_keep_only_scalar_dataset_metadata(tmp_path):
     make_trainer(tmp_path, iterations=1, dataset=ds).run()
     extra = json.loads((tmp_path / "run.json").read_text())["extra"]
     assert extra == {"source": "cache", "split": "train"}
+
+
+def test_compiled_generator_trains_like_eager(tmp_path):
+    eager = make_trainer(tmp_path / "a", iterations=2)
+    compiled = make_trainer(tmp_path / "b", iterations=2, compile=True)
+    assert compiled._g_fakes is not compiled.generator  # the compiled wrapper is used
+    for _ in range(2):
+        a, b = eager.train_iteration(), compiled.train_iteration()
+        for key in a:
+            assert b[key] == pytest.approx(a[key], rel=1e-3, abs=1e-4), key
+    for key, value in eager.generator.state_dict().items():
+        torch.testing.assert_close(
+            compiled.generator.state_dict()[key], value, atol=1e-5, rtol=1e-4
+        )

@@ -113,11 +113,22 @@ class _Weight(nn.Module):
         nn.init.kaiming_uniform_(self.weight, a=0.2)
 
 
+Method = Literal["conv", "matmul"]
+
+
 class GraphTemporalConv(nn.Module):
     """Per-joint temporal convolution, mixed (and optionally pooled) over the graph.
 
-    Input and output layout: ``(V, C, N, T)`` (joints, channels, batch, time), chosen so that
-    the windows, the per-joint matmul and the joint mixing are all copy-free views.
+    Two computations of the same map, each with its own activation layout:
+
+    - ``"conv"``: a grouped convolution (one group per input joint) on ``(N, T, V, C)``
+      (batch, time, joints, channels; PyTorch's channels-last), then one batched product
+      with the mixing matrix over the joint axis; in and out ``(N, T, V, C)``.
+    - ``"matmul"``: windows and one batched matmul over joints on ``(V, C, N, T)``, then
+      one product with the mixing matrix; in and out ``(V, C, N, T)``.
+
+    On the CPU the grouped convolution is faster for the fine layers and slower for the
+    coarsest one (``docs/performance.md``); `GraphDiscriminator` picks per layer.
 
     Args:
         mixing: ``(K, V_out, V_in)``; ``pooling @ partition_k`` for coarsening layers.
@@ -132,13 +143,15 @@ class GraphTemporalConv(nn.Module):
         stride: int,
         sn: bool,
         filter_norm: FilterNorm = "per-joint",
+        method: Method = "matmul",
     ) -> None:
         super().__init__()
         k, v_out, v_in = mixing.shape
         self.kernel, self.stride, self.padding = kernel, stride, (kernel - 1) // 2
-        self.n_out, self.partitions = n_out, k
+        self.n_out, self.partitions, self.method = n_out, k, method
         self.register_buffer("mixing", torch.from_numpy(mixing).float())
-        # one (n_in·kernel → n_out) filter per partition and input joint
+        # one (n_in·kernel → n_out) filter per input joint and partition: rows (V_in, K,
+        # C_out), columns (C_in, tap), the order of a grouped convolution's weight
         self.filters = _Weight(v_in * k * n_out, n_in * kernel)
         if sn and filter_norm == "per-joint":
             norm = BlockSpectralNorm(self.filters.weight, blocks=v_in)
@@ -147,32 +160,92 @@ class GraphTemporalConv(nn.Module):
             self.filters = _maybe_sn(self.filters, sn)
         self.bias = nn.Parameter(torch.zeros(n_out, 1))
 
+    def _joint_mixing(self, dtype: torch.dtype) -> torch.Tensor:
+        """``(V_out, V_in·K)``: all partitions' mixing in one matrix."""
+        return self.mixing.permute(1, 2, 0).reshape(self.mixing.shape[1], -1).to(dtype)
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        v, c, n, _ = x.shape
-        windows = temporal_windows(x, self.kernel, self.stride, self.padding)  # (V, C, k, N, T')
-        t_out = windows.shape[-1]
-        windows = windows.view(v, c * self.kernel, n * t_out)
-        w = self.filters.weight.view(v, self.partitions * self.n_out, c * self.kernel)
-        y = torch.bmm(w, windows)  # (V_in, K·C_out, N·T')
-        mixing = self.mixing.to(y.dtype)
-        out = sum(
-            mixing[k] @ y[:, k * self.n_out : (k + 1) * self.n_out].reshape(v, -1)
-            for k in range(self.partitions)
-        )  # (V_out, C_out·N·T')
+        if self.method == "conv":
+            return self._forward_conv(x)
+        return self._forward_matmul(x)
+
+    def _forward_conv(self, x: torch.Tensor) -> torch.Tensor:
+        n, t, v, c = x.shape
+        # a channels-last weight makes the output channels-last too, so `y` below is a view
+        w = self.filters.weight.view(-1, c, 1, self.kernel)
+        w = w.contiguous(memory_format=torch.channels_last)
+        # (N, V·C, 1, T) with the canonical channels-last strides (float64 grouped convolutions
+        # get wrong weight gradients from other strides of the size-1 axis, torch 2.13)
+        image = x.view(n, 1, t, v * c).permute(0, 3, 1, 2)
+        y = F.conv2d(image, w, stride=(1, self.stride), padding=(0, self.padding), groups=v)
+        t_out = y.shape[-1]
+        y = y.permute(0, 2, 3, 1).reshape(n * t_out, v * self.partitions, self.n_out)  # a view
+        out = _JointMixing.apply(self._joint_mixing(y.dtype), y)  # (N·T', V_out, C_out)
         # bias in the activations' dtype: under bf16 autocast the whole stack stays bf16
-        out = out.view(-1, self.n_out, n * t_out) + self.bias.to(out.dtype)
-        return out.view(-1, self.n_out, n, t_out)
+        out = out + self.bias.view(-1).to(out.dtype)
+        return out.view(n, t_out, -1, self.n_out)
+
+    def _forward_matmul(self, x: torch.Tensor) -> torch.Tensor:
+        v, c, _, n = x.shape
+        windows = temporal_windows(x, self.kernel, self.stride, self.padding)  # (V, C, k, T', N)
+        t_out = windows.shape[3]
+        windows = windows.view(v, c * self.kernel, t_out * n)
+        w = self.filters.weight.view(v, self.partitions * self.n_out, c * self.kernel)
+        y = torch.bmm(w, windows)  # (V_in, K·C_out, T'·N)
+        out = self._joint_mixing(y.dtype) @ y.view(v * self.partitions, -1)  # (V_out, C_out·T'·N)
+        out = out.view(-1, self.n_out, t_out * n) + self.bias.to(out.dtype)
+        return out.view(-1, self.n_out, t_out, n)
+
+
+class _JointMixing(torch.autograd.Function):
+    """``mixing (V_out, J) @ y (B, J, C)`` → ``(B, V_out, C)``, for a constant ``mixing``.
+
+    The backward multiplies by a contiguous transpose: autograd's own backward of the
+    broadcast matmul materialises the transposed, expanded matrix and takes a slow path.
+    """
+
+    @staticmethod
+    def forward(ctx, mixing: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        ctx.save_for_backward(mixing)
+        return torch.matmul(mixing, y)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        (mixing,) = ctx.saved_tensors
+        return None, torch.matmul(mixing.t().contiguous(), grad)
 
 
 def temporal_windows(x: torch.Tensor, kernel: int, stride: int, padding: int) -> torch.Tensor:
-    """Sliding windows along the last axis of ``(V, C, N, T)`` → ``(V, C, kernel, N, T')``.
+    """Sliding windows along axis 2 of ``(V, C, T, N)`` → ``(V, C, kernel, T', N)``,
+    zero-padded by ``padding`` at both ends of time; contiguous, in the order the matmuls
+    want. Time is not the last axis, so every slice below copies whole rows of ``N``."""
+    return _TemporalWindows.apply(x, kernel, stride, padding)
 
-    Stacking strided slices gives the windows contiguous in the order the matmuls want.
+
+class _TemporalWindows(torch.autograd.Function):
+    """Strided time slices stacked on a new axis 2.
+
+    The backward adds each tap's gradient into one zero buffer; autograd's own backward
+    of slice + stack allocates a full-size zero tensor per tap and sums them.
     """
-    x = F.pad(x, (padding, padding))
-    t_out = (x.shape[-1] - kernel) // stride + 1
-    span = stride * (t_out - 1) + 1
-    return torch.stack([x[..., tap : tap + span : stride] for tap in range(kernel)], dim=2)
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, kernel: int, stride: int, padding: int) -> torch.Tensor:
+        v, c, t, n = x.shape
+        padded = x.new_zeros(v, c, t + 2 * padding, n)
+        padded[:, :, padding : padding + t] = x  # contiguous whatever x's strides
+        t_out = (t + 2 * padding - kernel) // stride + 1
+        span = stride * (t_out - 1) + 1
+        ctx.geometry = (padded.shape, kernel, stride, padding, span)
+        return torch.stack([padded[:, :, tap : tap + span : stride] for tap in range(kernel)], 2)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        padded_shape, kernel, stride, padding, span = ctx.geometry
+        out = grad.new_zeros(padded_shape)
+        for tap in range(kernel):
+            out[:, :, tap : tap + span : stride] += grad[:, :, tap]
+        return out[:, :, padding : padded_shape[2] - padding], None, None, None
 
 
 class GraphDiscriminator(nn.Module):
@@ -192,12 +265,14 @@ class GraphDiscriminator(nn.Module):
         part_coarse = hop_partitions(mid.adjacency)
         w = cfg.widths
         n_in = 2 * cfg.persons * cfg.channels
+        # layers 1-3 as grouped convolutions on (N, T, V, C), layer 4 and the final one as
+        # matmuls on (V, C, N, T): the faster computation for each on the CPU
         self.layers = nn.ModuleList(
             [
-                GraphTemporalConv(n_in, w[0], part_fine, 5, 1, sn, fn),
-                GraphTemporalConv(w[0], w[1], fine.pooling @ part_fine, 4, 2, sn, fn),
-                GraphTemporalConv(w[1], w[2], mid.pooling @ part_mid, 4, 2, sn, fn),
-                GraphTemporalConv(w[2], w[3], part_coarse, 4, 2, sn, fn),
+                GraphTemporalConv(n_in, w[0], part_fine, 5, 1, sn, fn, "conv"),
+                GraphTemporalConv(w[0], w[1], fine.pooling @ part_fine, 4, 2, sn, fn, "conv"),
+                GraphTemporalConv(w[1], w[2], mid.pooling @ part_mid, 4, 2, sn, fn, "conv"),
+                GraphTemporalConv(w[2], w[3], part_coarse, 4, 2, sn, fn, "matmul"),
             ]
         )
         self.coarse_vertices = part_coarse.shape[-1]
@@ -213,15 +288,19 @@ class GraphDiscriminator(nn.Module):
         n, p, t, v, c = x.shape
         diff = torch.cat([torch.zeros_like(x[:, :, :1]), x[:, :, 1:] - x[:, :, :-1]], dim=2)
         h = torch.cat([x, diff], dim=-1)  # (N, P, T, V, 2C)
-        h = h.permute(3, 1, 4, 0, 2).reshape(v, p * 2 * c, n, t)  # (V, C', N, T)
+        h = h.permute(0, 2, 3, 1, 4).reshape(n, t, v, p * 2 * c)  # (N, T, V, C')
+        matmul_layout = False  # the "conv" layers come first, then the "matmul" ones
         for layer in self.layers:
+            if layer.method == "matmul" and not matmul_layout:
+                h, matmul_layout = h.permute(2, 3, 1, 0), True  # (N, T, V, C) → (V, C, T, N)
             h = F.leaky_relu(layer(h), 0.2)
-        windows = temporal_windows(h, kernel=4, stride=2, padding=1)  # (V, C, 4, N, T')
-        t_out = windows.shape[-1]
-        windows = windows.reshape(-1, n * t_out)  # (V·C·4, N·T')
-        h = self.final.weight @ windows
+        if not matmul_layout:
+            h = h.permute(2, 3, 1, 0)
+        windows = temporal_windows(h, kernel=4, stride=2, padding=1)  # (V, C, 4, T', N)
+        t_out = windows.shape[3]
+        h = self.final.weight @ windows.view(-1, t_out * n)  # (C_final, T'·N)
         h = F.leaky_relu(h + self.final_bias[:, None].to(h.dtype), 0.2)
-        return h.view(-1, n, t_out).sum(dim=2).T  # (N, C_final)
+        return h.view(-1, t_out, n).sum(dim=1).T  # (N, C_final)
 
     def forward(self, x: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
         h = self.features(x)
