@@ -259,3 +259,27 @@ def test_temporal_windows_values_and_gradients(frames, kernel, stride, padding):
         for t in range(t_out):
             assert torch.equal(windows[:, :, tap, t], padded[:, :, stride * t + tap])
     assert torch.autograd.gradcheck(lambda t: temporal_windows(t, kernel, stride, padding), (x,))
+
+
+def test_final_layer_norm_on_the_output_equals_the_parametrised_weight():
+    from core.models.discriminator import _weight_and_spectral_norm
+
+    torch.manual_seed(0)
+    layers = [_maybe_sn_weight(6, 9) for _ in range(2)]
+    layers[1].load_state_dict(layers[0].state_dict())
+    x = torch.randn(9, 4)
+    for _ in range(3):  # training-mode calls: both run one power-iteration step each
+        expected = layers[0].weight @ x
+        weight, sigma = _weight_and_spectral_norm(layers[1])
+        torch.testing.assert_close((weight @ x) / sigma, expected)
+        grads = [torch.autograd.grad(y.square().sum(), layer.parametrizations.weight.original)
+                 for y, layer in (((weight @ x) / sigma, layers[1]), (expected, layers[0]))]  # fmt: skip
+        torch.testing.assert_close(*[g[0] for g in grads])
+    for key, value in layers[0].state_dict().items():
+        torch.testing.assert_close(layers[1].state_dict()[key], value)
+
+
+def _maybe_sn_weight(rows, cols):
+    from core.models.discriminator import _maybe_sn, _Weight
+
+    return _maybe_sn(_Weight(rows, cols), True)

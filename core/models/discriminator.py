@@ -67,6 +67,20 @@ def _maybe_sn(module: nn.Module, enabled: bool) -> nn.Module:
     return spectral_norm(module) if enabled else module
 
 
+def _weight_and_spectral_norm(module: nn.Module) -> tuple[torch.Tensor, torch.Tensor | float]:
+    """A 2-D ``weight``'s raw values and the σ its spectral-norm parametrisation divides
+    by (1 without one), with the parametrisation's power-iteration step in training mode:
+    ``weight / σ`` is exactly what ``module.weight`` returns (a test checks it)."""
+    if not parametrize.is_parametrized(module, "weight"):
+        return module.weight, 1.0
+    norm = module.parametrizations.weight[0]
+    weight = module.parametrizations.weight.original
+    if norm.training:
+        norm._power_method(weight, norm.n_power_iterations)
+    u, v = norm._u.clone(), norm._v.clone()
+    return weight, torch.vdot(u, torch.mv(weight, v))
+
+
 class BlockSpectralNorm(nn.Module):
     """Parametrisation: a ``(blocks·rows, cols)`` weight with each ``(rows, cols)`` block
     divided by its own largest singular value.
@@ -298,7 +312,9 @@ class GraphDiscriminator(nn.Module):
             h = h.permute(2, 3, 1, 0)
         windows = temporal_windows(h, kernel=4, stride=2, padding=1)  # (V, C, 4, T', N)
         t_out = windows.shape[3]
-        h = self.final.weight @ windows.view(-1, t_out * n)  # (C_final, T'·N)
+        weight, sigma = _weight_and_spectral_norm(self.final)
+        # (W / σ) x as (W x) / σ: the division runs over the small output, not the weight
+        h = (weight @ windows.view(-1, t_out * n)) / sigma  # (C_final, T'·N)
         h = F.leaky_relu(h + self.final_bias[:, None].to(h.dtype), 0.2)
         return h.view(-1, t_out, n).sum(dim=1).T  # (N, C_final)
 
