@@ -4,8 +4,9 @@ Paper §3.3 and Table 6; layer shapes from the reference-implementation facts. P
 concatenated on the channel axis together with a motion-difference copy. Each layer runs a
 temporal convolution per (partition, input joint) and mixes joints with the normalised
 partition adjacencies, pooling onto a coarser graph where the pyramid says so
-(NTU-25: 25 → 11 → 5). The temporal convolutions are computed as one batched matmul over
-joints (grouped convolutions are slow on CPU).
+(NTU-25: 25 → 11 → 5). The per-joint temporal convolutions are grouped convolutions (one
+group per input joint) in the fine layers and one batched matmul over joints in the coarse
+ones, whichever is faster on the CPU (``docs/performance.md``).
 """
 
 from __future__ import annotations
@@ -138,8 +139,8 @@ class GraphTemporalConv(nn.Module):
     - ``"conv"``: a grouped convolution (one group per input joint) on ``(N, T, V, C)``
       (batch, time, joints, channels; PyTorch's channels-last), then one batched product
       with the mixing matrix over the joint axis; in and out ``(N, T, V, C)``.
-    - ``"matmul"``: windows and one batched matmul over joints on ``(V, C, N, T)``, then
-      one product with the mixing matrix; in and out ``(V, C, N, T)``.
+    - ``"matmul"``: windows and one batched matmul over joints on ``(V, C, T, N)``, then
+      one product with the mixing matrix; in and out ``(V, C, T, N)``.
 
     On the CPU the grouped convolution is faster for the fine layers and slower for the
     coarsest one (``docs/performance.md``); `GraphDiscriminator` picks per layer.
@@ -280,7 +281,7 @@ class GraphDiscriminator(nn.Module):
         w = cfg.widths
         n_in = 2 * cfg.persons * cfg.channels
         # layers 1-3 as grouped convolutions on (N, T, V, C), layer 4 and the final one as
-        # matmuls on (V, C, N, T): the faster computation for each on the CPU
+        # matmuls on (V, C, T, N): the faster computation for each on the CPU
         self.layers = nn.ModuleList(
             [
                 GraphTemporalConv(n_in, w[0], part_fine, 5, 1, sn, fn, "conv"),
