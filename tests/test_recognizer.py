@@ -393,8 +393,8 @@ def test_bf16_training_learns_and_is_recorded(split, tmp_path):
     assert report["test_accuracy"] > 1.5 / len(train.class_names)  # well above chance
 
 
-# Both shipped recognisers meet the 95 % on held-out synthetic clips.
-@pytest.mark.parametrize("persons, floor", [(1, 0.95), (2, 0.95)])
+# The shipped recognisers meet the 95 % on held-out synthetic clips.
+@pytest.mark.parametrize("persons, floor", [(1, 0.95), (2, 0.95), (3, 0.95), (5, 0.95)])
 def test_shipped_recognizers_match_the_data_and_recognise_held_out_clips(persons, floor):
     path = recognition.default_recognizer_path(persons)
     assert path.is_file(), f"{path} is missing (resources/README.md has the command)"
