@@ -167,6 +167,7 @@ class _Worker(QObject):
     progress = Signal(object)  # Progress
     started_at = Signal(int, int)  # first iteration (0, or where a resumed run stood), total
     saved = Signal(int)  # a checkpoint asked for with save_soon() was written at this iteration
+    held = Signal(int)  # paused: the worker now waits, after this iteration
     finished = Signal(int, bool)  # last iteration, whether a checkpoint exists
     failed = Signal(str)
 
@@ -202,6 +203,7 @@ class _Worker(QObject):
 
     def _between_steps(self, trainer: Trainer) -> None:
         """Where the worker thread pauses, stops and saves on request."""
+        announced = False
         while True:
             with QMutexLocker(self._mutex):
                 if self._stop:
@@ -211,8 +213,13 @@ class _Worker(QObject):
                 if not save:
                     if not self._paused:
                         return
-                    self._wake.wait(self._mutex)
-                    continue
+                    if announced:
+                        self._wake.wait(self._mutex)
+                        continue
+            if not save:  # the first time round while paused: say so, then wait
+                announced = True
+                self.held.emit(trainer.iteration)
+                continue
             trainer.save()  # outside the lock: the GUI thread never waits for it
             self.saved.emit(trainer.iteration)
 
@@ -245,6 +252,7 @@ class TrainingController(QObject):
 
     Signals: ``progress(Progress)`` per logged iteration, ``started(first, total)`` once the
     models are built, ``saved(iteration)`` after a checkpoint asked for with `save_soon`,
+    ``held(iteration)`` once a pause took hold (no iteration follows until `resume`),
     ``finished(iteration, checkpointed)`` when the run's thread ended (stopped, done or
     failed), ``failed(message)``, ``status_changed(str)`` (a `TrainingStatus`).
     """
@@ -252,6 +260,7 @@ class TrainingController(QObject):
     progress = Signal(object)
     started = Signal(int, int)
     saved = Signal(int)
+    held = Signal(int)
     finished = Signal(int, bool)
     failed = Signal(str)
     status_changed = Signal(str)
@@ -290,6 +299,7 @@ class TrainingController(QObject):
         worker.progress.connect(self._on_progress)
         worker.started_at.connect(self._on_started)
         worker.saved.connect(self.saved)
+        worker.held.connect(self.held)
         worker.failed.connect(self.failed)
         worker.finished.connect(self._on_finished)
         self._thread, self._worker = thread, worker

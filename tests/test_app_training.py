@@ -85,10 +85,13 @@ def test_start_pause_continue_stop_then_resume(qtbot, panel, tmp_path) -> None:
     assert controller.status == TrainingStatus.RUNNING
     assert "it/s" in panel.status_label.text() and "ETA" in panel.status_label.text()
 
-    panel.pause_button.click()
-    assert controller.status == TrainingStatus.PAUSED and panel.pause_button.text() == "Continue"
-    qtbot.wait(100)  # the iteration in progress may still arrive
-    paused_at = controller.last_iteration
+    with qtbot.waitSignal(controller.held, timeout=WAIT_MS) as held:
+        panel.pause_button.click()
+        assert controller.status == TrainingStatus.PAUSED
+        assert panel.pause_button.text() == "Continue"
+    paused_at = held.args[0]
+    assert controller.last_iteration == paused_at  # its progress came before it held
+    assert f"paused: iteration {paused_at}/" in panel.status_label.text()
     qtbot.wait(300)
     assert controller.last_iteration == paused_at  # the worker stopped pulling
     panel.pause_button.click()

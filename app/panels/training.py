@@ -178,6 +178,7 @@ class TrainingPanel(QWidget):
         controller.progress.connect(self._on_progress)
         controller.started.connect(self._on_started)
         controller.saved.connect(self._on_saved)
+        controller.held.connect(lambda _: self._show_status(controller.status.value))
         controller.finished.connect(self._on_finished)
         controller.failed.connect(lambda message: self.report_error("Training failed", message))
         controller.status_changed.connect(self._show_status)
