@@ -70,8 +70,9 @@ class TrainingConfig:
     single_length_scale: float | None = None  # one length-scale for all channels (ablation)
     # spectral norm of D's per-joint filters: "per-joint" or "stack" (docs/training.md)
     d_filter_norm: str = "per-joint"
-    # torch.compile the generator (the discriminator stays eager: compiled, it is slower
-    # on the CPU; docs/performance.md). Same computation, ~1 min of compilation first.
+    # torch.compile the generator, and the joint mixing of D's finest layer under the hinge
+    # loss (the rest of D stays eager: compiled, it is slower on the CPU;
+    # docs/performance.md). The same computation, after about a minute of compilation.
     compile: bool = False
 
     def __post_init__(self) -> None:
@@ -218,6 +219,8 @@ class Trainer:
         self._stop = False
         # _g_fakes makes the discriminator steps' fakes, _g_train runs the generator step
         self._g_fakes = self._compiled(self.generator)
+        # the gradient penalty differentiates D's gradients: that keeps the dense mixing
+        self.discriminator.use_compiled_mixing(config.compile and config.loss == "hinge")
         self._g_train, self._d_train = self._g_fakes, self.discriminator
         if self.world > 1:
             ids = [self.device.index] if self.device.type == "cuda" else None
@@ -268,16 +271,28 @@ class Trainer:
         (grad,) = torch.autograd.grad(score.sum(), mixed, create_graph=True)
         return ((grad.flatten(1).norm(dim=1) - 1) ** 2).mean()
 
+    def _fakes_per_step(self, z: torch.Tensor, labels: torch.Tensor, local: int) -> torch.Tensor:
+        """The D steps' fakes ``(d_steps·local, P, T, V, C)`` float32, from the generator as
+        it stands: one no-grad pass per step's batch, which keeps the activations in cache
+        (a quarter faster than one pass over all of them, ``docs/performance.md``). The first
+        pass takes the spectral norms' power-iteration step; the others run in eval mode and
+        reuse those vectors, so every pass uses the same weights, as one pass would."""
+        parts = []
+        with torch.no_grad(), self._autocast():
+            for start in range(0, z.shape[0], local):
+                self.generator.train(start == 0)
+                parts.append(self._g_fakes(z[start : start + local], labels[start : start + local]))
+        self.generator.train()
+        return torch.cat(parts).float()
+
     def train_iteration(self) -> dict[str, float]:
         cfg, b = self.config, self.config.batch_size
         self.generator.train()
         self.discriminator.train()
         z, fake_labels = self._noise(cfg.d_steps * b)
-        with torch.no_grad(), self._autocast():
-            fakes = self._g_fakes(self._my_slice_steps(z), self._my_slice_steps(fake_labels))
-        fakes = fakes.float()
-        fake_labels = self._my_slice_steps(fake_labels)
         local = b // self.world
+        fake_labels = self._my_slice_steps(fake_labels)
+        fakes = self._fakes_per_step(self._my_slice_steps(z), fake_labels, local)
         for k in range(cfg.d_steps):
             real, real_labels = self.sampler.sample(b)
             real, real_labels = self._my_slice(real), self._my_slice(real_labels)

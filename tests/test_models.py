@@ -2,6 +2,8 @@ import pytest
 import torch
 
 from core.models.discriminator import (
+    gather_tables,
+    gathered_mixing,
     BlockSpectralNorm,
     DiscriminatorConfig,
     GraphDiscriminator,
@@ -219,32 +221,61 @@ def _reference_graph_conv(layer: GraphTemporalConv, x: torch.Tensor) -> torch.Te
                 x[:, v], weight[v, part], stride=layer.stride, padding=layer.padding
             )  # (N, C_out, T')
             out = out + layer.mixing[part, :, v, None, None, None].to(x.dtype) * y[None]
-    return out.permute(1, 0, 2, 3) + layer.bias.to(x.dtype)  # (N, V_out, C_out, T')
+    out = out.permute(1, 0, 2, 3) + layer.bias.to(x.dtype)
+    return torch.nn.functional.leaky_relu(out, 0.2)  # (N, V_out, C_out, T')
 
 
 @pytest.mark.parametrize("kernel, stride", [(5, 1), (4, 2)])
 def test_graph_conv_methods_match_per_joint_convolutions(kernel, stride):
     torch.manual_seed(0)
-    mixing = torch.rand(2, 3, 4).numpy()  # K = 2 partitions, 4 joints pooled onto 3
+    mixing = torch.rand(2, 3, 4)  # K = 2 partitions, 4 joints pooled onto 3
+    mixing[torch.rand(2, 3, 4) < 0.4] = 0  # sparse, with rows of different lengths
+    mixing[1, 2] = 0  # and one empty row
     layers = {
-        m: GraphTemporalConv(5, 6, mixing, kernel, stride, sn=False, method=m).double()
-        for m in ("conv", "matmul")
+        m: GraphTemporalConv(5, 6, mixing.numpy(), kernel, stride, sn=False, method=m).double()
+        for m in ("conv", "matmul", "gathered")
     }
-    layers["matmul"].load_state_dict(layers["conv"].state_dict())
     with torch.no_grad():
         layers["conv"].bias.normal_()
-        layers["matmul"].bias.copy_(layers["conv"].bias)
+    for method in ("matmul", "gathered"):
+        layers[method].load_state_dict(layers["conv"].state_dict())
+    layers["gathered"].method, layers["gathered"].compiled_mixing = "conv", True
     x = torch.randn(3, 4, 5, 11, dtype=torch.float64, requires_grad=True)  # (N, V, C, T)
+    x = x * 3  # both sides of the activation's kink
     expected = _reference_graph_conv(layers["conv"], x)
-    layouts = {"conv": (0, 3, 1, 2), "matmul": (1, 2, 3, 0)}  # (N,T,V,C) and (V,C,T,N)
-    back = {"conv": (0, 2, 3, 1), "matmul": (3, 0, 1, 2)}  # to (N, V, C, T)
+    # (N, T, V, C) for "conv" (and "gathered"), (V, C, T, N) for "matmul"
+    layouts = {"conv": (0, 3, 1, 2), "matmul": (1, 2, 3, 0), "gathered": (0, 3, 1, 2)}
+    back = {"conv": (0, 2, 3, 1), "matmul": (3, 0, 1, 2), "gathered": (0, 2, 3, 1)}
     grads = []
-    for method, layer in layers.items():
-        out = layer(x.permute(*layouts[method]).contiguous()).permute(*back[method])
+    for name, layer in layers.items():
+        out = layer(x.permute(*layouts[name]).contiguous()).permute(*back[name])
         torch.testing.assert_close(out, expected)
-        grads.append(torch.autograd.grad(out.square().sum(), [x, layer.filters.weight]))
-    for a, b in zip(*grads, strict=True):
+        loss = (out.square() * torch.arange(out.numel()).view_as(out)).sum()
+        grads.append(torch.autograd.grad(loss, [x, layer.filters.weight, layer.bias]))
+    for a, b, c in zip(*grads, strict=True):
         torch.testing.assert_close(a, b)
+        torch.testing.assert_close(c, b)
+
+
+def test_gather_tables_rebuild_the_matrix_and_gathered_mixing_is_its_product():
+    matrix = torch.tensor([[0.0, 2.0, 0.0, -1.0], [0.0, 0.0, 0.0, 0.0], [3.0, 0.0, 0.5, 0.25]])
+    index, weight = gather_tables(matrix)
+    assert index.shape == weight.shape == (3, 3)  # the longest row has 3 non-zeros
+    rebuilt = torch.zeros_like(matrix).scatter_add_(1, index, weight)
+    assert torch.equal(rebuilt, matrix)
+    y = torch.randn(7, 4, 5, dtype=torch.float64)
+    torch.testing.assert_close(gathered_mixing(y, index, weight), matrix.double() @ y)
+
+
+def test_compiled_mixing_refuses_second_derivatives():
+    torch.manual_seed(0)
+    layer = GraphTemporalConv(2, 3, torch.rand(2, 3, 4).numpy(), 3, 1, sn=False, method="conv")
+    layer.compiled_mixing = True
+    x = torch.randn(2, 6, 4, 2, requires_grad=True)  # (N, T, V, C)
+    scale = torch.randn(2, 6, 3, 3, requires_grad=True)  # stands for the layers above
+    (grad,) = torch.autograd.grad((layer(x) * scale).sum(), x, create_graph=True)
+    with pytest.raises(RuntimeError, match="once_differentiable"):
+        grad.square().sum().backward()  # what a gradient penalty does
 
 
 @pytest.mark.parametrize(

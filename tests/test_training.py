@@ -221,6 +221,11 @@ def test_compiled_generator_trains_like_eager(tmp_path):
     eager = make_trainer(tmp_path / "a", iterations=2)
     compiled = make_trainer(tmp_path / "b", iterations=2, compile=True)
     assert compiled._g_fakes is not compiled.generator  # the compiled wrapper is used
+    mixing = [layer.compiled_mixing for layer in compiled.discriminator.layers]
+    assert mixing == [True, False, False, False]  # and the finest layer's gathered mixing
+    assert not any(layer.compiled_mixing for layer in eager.discriminator.layers)
+    penalised = make_trainer(tmp_path / "c", iterations=2, compile=True, loss="wgan-gp")
+    assert not any(layer.compiled_mixing for layer in penalised.discriminator.layers)
     for _ in range(2):
         a, b = eager.train_iteration(), compiled.train_iteration()
         for key in a:
@@ -229,3 +234,19 @@ def test_compiled_generator_trains_like_eager(tmp_path):
         torch.testing.assert_close(
             compiled.generator.state_dict()[key], value, atol=1e-5, rtol=1e-4
         )
+
+
+def test_fakes_per_step_equal_one_pass_with_one_power_iteration(tmp_path):
+    chunked = make_trainer(tmp_path / "a", iterations=1)
+    single = make_trainer(tmp_path / "b", iterations=1)
+    z, labels = chunked._noise(4 * 8)
+    fakes = chunked._fakes_per_step(z, labels, 8)  # four passes of 8
+    with torch.no_grad():
+        expected = single.generator(z, labels)  # one pass in training mode
+    assert fakes.shape == expected.shape and fakes.dtype == torch.float32
+    torch.testing.assert_close(fakes, expected, atol=1e-6, rtol=1e-5)
+    assert chunked.generator.training
+    vectors = {k: v for k, v in single.generator.state_dict().items() if k.endswith(("_u", "_v"))}
+    assert vectors  # the generator has spectral norms, and they stepped once in both
+    for key, value in vectors.items():
+        assert torch.equal(chunked.generator.state_dict()[key], value), key

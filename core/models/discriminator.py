@@ -18,12 +18,15 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.autograd.function import once_differentiable
 from torch.nn.utils import parametrize
 from torch.nn.utils.parametrizations import spectral_norm
 
 from core.skeleton import adjacency_from_edges, coarsening_pyramid, hop_partitions
 
 FilterNorm = Literal["stack", "per-joint"]
+
+SLOPE = 0.2  # negative slope of every layer's leaky ReLU
 
 
 @dataclass
@@ -142,8 +145,11 @@ class GraphTemporalConv(nn.Module):
     - ``"matmul"``: windows and one batched matmul over joints on ``(V, C, T, N)``, then
       one product with the mixing matrix; in and out ``(V, C, T, N)``.
 
-    On the CPU the grouped convolution is faster for the fine layers and slower for the
-    coarsest one (``docs/performance.md``); `GraphDiscriminator` picks per layer.
+    Both add the bias and apply the leaky ReLU (slope `SLOPE`). On the CPU the grouped
+    convolution is faster for the fine layers and slower for the coarsest one
+    (``docs/performance.md``); `GraphDiscriminator` picks per layer. With
+    ``compiled_mixing`` (CPU, ``"conv"`` only), mixing, bias and activation run as
+    `_GatheredMixing`.
 
     Args:
         mixing: ``(K, V_out, V_in)``; ``pooling @ partition_k`` for coarsening layers.
@@ -165,6 +171,13 @@ class GraphTemporalConv(nn.Module):
         self.kernel, self.stride, self.padding = kernel, stride, (kernel - 1) // 2
         self.n_out, self.partitions, self.method = n_out, k, method
         self.register_buffer("mixing", torch.from_numpy(mixing).float())
+        # the mixing's non-zeros as gather tables, for `compiled_mixing` (derived: not saved)
+        joint_mixing = self._joint_mixing(torch.float32)
+        for name, matrix in (("forward", joint_mixing), ("backward", joint_mixing.t())):
+            index, weight = gather_tables(matrix)
+            self.register_buffer(f"{name}_index", index, persistent=False)
+            self.register_buffer(f"{name}_weight", weight, persistent=False)
+        self.compiled_mixing = False
         # one (n_in·kernel → n_out) filter per input joint and partition: rows (V_in, K,
         # C_out), columns (C_in, tap), the order of a grouped convolution's weight
         self.filters = _Weight(v_in * k * n_out, n_in * kernel)
@@ -195,9 +208,15 @@ class GraphTemporalConv(nn.Module):
         y = F.conv2d(image, w, stride=(1, self.stride), padding=(0, self.padding), groups=v)
         t_out = y.shape[-1]
         y = y.permute(0, 2, 3, 1).reshape(n * t_out, v * self.partitions, self.n_out)  # a view
-        out = _JointMixing.apply(self._joint_mixing(y.dtype), y)  # (N·T', V_out, C_out)
         # bias in the activations' dtype: under bf16 autocast the whole stack stays bf16
-        out = out + self.bias.view(-1).to(out.dtype)
+        bias = self.bias.view(-1).to(y.dtype)
+        if self.compiled_mixing and y.device.type == "cpu":
+            tables = (self.forward_index, self.forward_weight)
+            tables += (self.backward_index, self.backward_weight)
+            out = _GatheredMixing.apply(y, bias, tables, SLOPE)
+        else:
+            out = _JointMixing.apply(self._joint_mixing(y.dtype), y)  # (N·T', V_out, C_out)
+            out = F.leaky_relu(out + bias, SLOPE)
         return out.view(n, t_out, -1, self.n_out)
 
     def _forward_matmul(self, x: torch.Tensor) -> torch.Tensor:
@@ -209,7 +228,7 @@ class GraphTemporalConv(nn.Module):
         y = torch.bmm(w, windows)  # (V_in, K·C_out, T'·N)
         out = self._joint_mixing(y.dtype) @ y.view(v * self.partitions, -1)  # (V_out, C_out·T'·N)
         out = out.view(-1, self.n_out, t_out * n) + self.bias.to(out.dtype)
-        return out.view(-1, self.n_out, t_out, n)
+        return F.leaky_relu(out, SLOPE).view(-1, self.n_out, t_out, n)
 
 
 class _JointMixing(torch.autograd.Function):
@@ -228,6 +247,68 @@ class _JointMixing(torch.autograd.Function):
     def backward(ctx, grad: torch.Tensor):
         (mixing,) = ctx.saved_tensors
         return None, torch.matmul(mixing.t().contiguous(), grad)
+
+
+def gather_tables(matrix: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """A sparse ``(R, J)`` matrix as ``index`` (int64) and ``weight`` (float32), both
+    ``(R, S)``: each row's non-zero columns and values, padded with zero weights on column 0
+    (``S``: the most non-zeros in a row)."""
+    rows = [torch.nonzero(row).flatten() for row in matrix]
+    slots = max(1, max(len(cols) for cols in rows))
+    index = torch.zeros(len(rows), slots, dtype=torch.int64)
+    weight = torch.zeros(len(rows), slots)
+    for r, cols in enumerate(rows):
+        index[r, : len(cols)] = cols
+        weight[r, : len(cols)] = matrix[r, cols]
+    return index, weight
+
+
+def gathered_mixing(y: torch.Tensor, index: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """``matrix @ y`` for ``y (B, J, C)`` from the matrix's `gather_tables` → ``(B, R, C)``."""
+    weight = weight.to(y.dtype)
+    out = y[:, index[:, 0]] * weight[:, 0, None]
+    for slot in range(1, index.shape[1]):
+        out = out + y[:, index[:, slot]] * weight[:, slot, None]
+    return out
+
+
+def _mix_bias_leaky(y, index, weight, bias, slope: float) -> torch.Tensor:
+    return F.leaky_relu(gathered_mixing(y, index, weight) + bias, slope)
+
+
+def _mix_bias_leaky_backward(grad, out, index_t, weight_t, slope: float):
+    pre = torch.where(out > 0, grad, grad * slope)  # through the activation (out > 0 ⇔ pre > 0)
+    total = pre.to(torch.promote_types(pre.dtype, torch.float32)).sum((0, 1))  # ≥ float32
+    return gathered_mixing(pre, index_t, weight_t), total.to(out.dtype)
+
+
+_compiled_mix_bias_leaky = torch.compile(_mix_bias_leaky, dynamic=False)
+_compiled_mix_bias_leaky_backward = torch.compile(_mix_bias_leaky_backward, dynamic=False)
+
+
+class _GatheredMixing(torch.autograd.Function):
+    """``leaky_relu(mixing @ y + bias, slope)`` for ``y (B, J, C)``, ``bias (C,)``, from the
+    mixing's `gather_tables` (``tables``: forward index and weight, then those of its
+    transpose), both passes compiled: each is one or two fused passes over the activations,
+    in float32 for bfloat16 input, where the dense product multiplies mostly zeros and the
+    bias and activation take passes of their own (``docs/performance.md``)."""
+
+    @staticmethod
+    def forward(ctx, y: torch.Tensor, bias: torch.Tensor, tables, slope: float) -> torch.Tensor:
+        out = _compiled_mix_bias_leaky(y, tables[0], tables[1], bias, slope)
+        ctx.save_for_backward(out)
+        ctx.tables, ctx.slope = tables, slope
+        return out
+
+    @staticmethod
+    @once_differentiable  # no second derivatives (the gradient penalty keeps the dense path)
+    def backward(ctx, grad: torch.Tensor):
+        (out,) = ctx.saved_tensors
+        index_t, weight_t = ctx.tables[2], ctx.tables[3]
+        grad_y, grad_bias = _compiled_mix_bias_leaky_backward(
+            grad.contiguous(), out, index_t, weight_t, ctx.slope
+        )
+        return grad_y, grad_bias, None, None
 
 
 def temporal_windows(x: torch.Tensor, kernel: int, stride: int, padding: int) -> torch.Tensor:
@@ -298,6 +379,13 @@ class GraphDiscriminator(nn.Module):
         self.score = _maybe_sn(nn.Linear(w[4], 1), sn)
         self.class_embedding = _maybe_sn(nn.Embedding(cfg.num_classes, w[4]), sn)
 
+    def use_compiled_mixing(self, enabled: bool = True, layers: int = 1) -> None:
+        """On the CPU, let the first ``layers`` layers mix joints, add the bias and activate
+        in `_GatheredMixing` (the trainer's ``compile`` option); the same map, without
+        second derivatives. One layer measured fastest (``docs/performance.md``)."""
+        for i, layer in enumerate(self.layers):
+            layer.compiled_mixing = enabled and i < layers and layer.method == "conv"
+
     def features(self, x: torch.Tensor) -> torch.Tensor:
         """``(N, P, T, V, C)`` → pooled ``(N, widths[-1])`` features."""
         n, p, t, v, c = x.shape
@@ -308,7 +396,7 @@ class GraphDiscriminator(nn.Module):
         for layer in self.layers:
             if layer.method == "matmul" and not matmul_layout:
                 h, matmul_layout = h.permute(2, 3, 1, 0), True  # (N, T, V, C) → (V, C, T, N)
-            h = F.leaky_relu(layer(h), 0.2)
+            h = layer(h)
         if not matmul_layout:
             h = h.permute(2, 3, 1, 0)
         windows = temporal_windows(h, kernel=4, stride=2, padding=1)  # (V, C, 4, T', N)
@@ -316,7 +404,7 @@ class GraphDiscriminator(nn.Module):
         weight, sigma = _weight_and_spectral_norm(self.final)
         # (W / σ) x as (W x) / σ: the division runs over the small output, not the weight
         h = (weight @ windows.view(-1, t_out * n)) / sigma  # (C_final, T'·N)
-        h = F.leaky_relu(h + self.final_bias[:, None].to(h.dtype), 0.2)
+        h = F.leaky_relu(h + self.final_bias[:, None].to(h.dtype), SLOPE)
         return h.view(-1, t_out, n).sum(dim=1).T  # (N, C_final)
 
     def forward(self, x: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:

@@ -72,8 +72,26 @@ class GeneratorConfig:
         return asdict(self)
 
 
+def affine(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    """``F.linear(x, weight, bias)``. Compiled for the CPU, as a matmul plus a bias add:
+    inductor fuses the add into the next element-wise kernel, while ``addmm`` first copies
+    the broadcast bias into its output, about a third of its time at these shapes
+    (``docs/performance.md``)."""
+    if torch.compiler.is_compiling() and x.device.type == "cpu":
+        y = torch.matmul(x, weight.t())
+        return y + bias.to(y.dtype)
+    return F.linear(x, weight, bias)
+
+
+class Linear(nn.Linear):
+    """`nn.Linear` computed by `affine`."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return affine(x, self.weight, self.bias)
+
+
 def _linear(cfg: GeneratorConfig, n_in: int, n_out: int) -> nn.Module:
-    layer = nn.Linear(n_in, n_out)
+    layer = Linear(n_in, n_out)
     nn.init.normal_(layer.weight, std=0.02)
     nn.init.zeros_(layer.bias)
     return spectral_norm(layer) if cfg.use_spectral_norm else layer
@@ -128,8 +146,7 @@ class SelfAttention(nn.Module):
         b, s, w = x.shape
         weight, bias = self._qkv()
         q, k, v = (
-            t.view(b, s, self.heads, w // self.heads)
-            for t in F.linear(x, weight, bias).split(w, -1)
+            t.view(b, s, self.heads, w // self.heads) for t in affine(x, weight, bias).split(w, -1)
         )  # each (b, s, heads, w / heads)
         if s <= SHORT_SEQUENCE:
             y = short_attention(q, k, v)
