@@ -2,12 +2,12 @@ import pytest
 import torch
 
 from core.models.discriminator import (
-    gather_tables,
-    gathered_mixing,
     BlockSpectralNorm,
     DiscriminatorConfig,
     GraphDiscriminator,
     GraphTemporalConv,
+    gather_tables,
+    gathered_mixing,
     temporal_windows,
 )
 from core.models.generator import ActFormerGenerator, GeneratorConfig, SelfAttention
