@@ -220,7 +220,7 @@ class Trainer:
         # _g_fakes makes the discriminator steps' fakes, _g_train runs the generator step
         self._g_fakes = self._compiled(self.generator)
         # the gradient penalty differentiates D's gradients: that keeps the dense mixing
-        self.discriminator.use_compiled_mixing(config.compile and config.loss == "hinge")
+        self.discriminator.use_compiled_kernels(config.compile and config.loss == "hinge")
         self._g_train, self._d_train = self._g_fakes, self.discriminator
         if self.world > 1:
             ids = [self.device.index] if self.device.type == "cuda" else None

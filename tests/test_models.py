@@ -314,3 +314,22 @@ def _maybe_sn_weight(rows, cols):
     from core.models.discriminator import _maybe_sn, _Weight
 
     return _maybe_sn(_Weight(rows, cols), True)
+
+
+def test_compiled_kernels_give_the_discriminator_the_same_scores_and_gradients():
+    torch.manual_seed(0)
+    cfg = DiscriminatorConfig(3, 25, list(NTU25.bones), persons=2, widths=(8, 8, 16, 16, 32))
+    disc = GraphDiscriminator(cfg).eval()  # eval: spectral norms keep their vectors
+    x = torch.randn(4, 2, 32, 25, 3, requires_grad=True)
+    labels = torch.tensor([0, 1, 2, 1])
+    results = []
+    for compiled in (False, True):
+        disc.use_compiled_kernels(compiled)
+        assert disc.layers[0].compiled_mixing == compiled and not disc.layers[1].compiled_mixing
+        scores = disc(x, labels)
+        weights = [disc.layers[0].bias, disc.layers[0].filters.parametrizations.weight.original]
+        grads = torch.autograd.grad((scores * torch.arange(1.0, 5.0)).sum(), [x, *weights])
+        results.append((scores.detach(), grads))
+    torch.testing.assert_close(results[1][0], results[0][0])
+    for a, b in zip(results[1][1], results[0][1], strict=True):
+        torch.testing.assert_close(a, b)

@@ -344,6 +344,27 @@ class _TemporalWindows(torch.autograd.Function):
         return out[:, :, padding : padded_shape[2] - padding], None, None, None
 
 
+def motion_input(x: torch.Tensor) -> torch.Tensor:
+    """``(N, P, T, V, C)`` → ``(N, T, V, P·2C)``: each person's pose and its change since the
+    previous frame (zero at the first), persons concatenated on channels."""
+    n, p, t, v, c = x.shape
+    diff = torch.cat([torch.zeros_like(x[:, :, :1]), x[:, :, 1:] - x[:, :, :-1]], dim=2)
+    h = torch.cat([x, diff], dim=-1)  # (N, P, T, V, 2C)
+    return h.permute(0, 2, 3, 1, 4).reshape(n, t, v, p * 2 * c)
+
+
+def to_matmul_layout(h: torch.Tensor) -> torch.Tensor:
+    """``(N, T, V, C)`` → ``(V, C, T, N)``, a view (the windows copy it)."""
+    return h.permute(2, 3, 1, 0)
+
+
+# compiled, each is one tiled pass instead of eager's strided copies (docs/performance.md)
+_COMPILED_LAYOUTS = {
+    motion_input: torch.compile(motion_input, dynamic=False),
+    to_matmul_layout: torch.compile(lambda h: to_matmul_layout(h).contiguous(), dynamic=False),
+}
+
+
 class GraphDiscriminator(nn.Module):
     """``forward(x, labels) -> (N,)`` scores; ``x`` is ``(N, persons, T, vertices, channels)``."""
 
@@ -378,27 +399,32 @@ class GraphDiscriminator(nn.Module):
         self.final_bias = nn.Parameter(torch.zeros(w[4]))
         self.score = _maybe_sn(nn.Linear(w[4], 1), sn)
         self.class_embedding = _maybe_sn(nn.Embedding(cfg.num_classes, w[4]), sn)
+        self.compiled_layout = False  # see use_compiled_kernels
 
-    def use_compiled_mixing(self, enabled: bool = True, layers: int = 1) -> None:
-        """On the CPU, let the first ``layers`` layers mix joints, add the bias and activate
-        in `_GatheredMixing` (the trainer's ``compile`` option); the same map, without
-        second derivatives. One layer measured fastest (``docs/performance.md``)."""
+    def use_compiled_kernels(self, enabled: bool = True, layers: int = 1) -> None:
+        """On the CPU (the trainer's ``compile`` option): the first ``layers`` layers mix
+        joints, add the bias and activate in `_GatheredMixing`, and the input and layout
+        copies run compiled. The same map, without second derivatives through the mixing.
+        One gathered layer measured fastest (``docs/performance.md``)."""
+        self.compiled_layout = enabled
         for i, layer in enumerate(self.layers):
             layer.compiled_mixing = enabled and i < layers and layer.method == "conv"
 
+    def _layout(self, fn, x: torch.Tensor) -> torch.Tensor:
+        compiled = self.compiled_layout and x.device.type == "cpu"
+        return _COMPILED_LAYOUTS[fn](x) if compiled else fn(x)
+
     def features(self, x: torch.Tensor) -> torch.Tensor:
         """``(N, P, T, V, C)`` → pooled ``(N, widths[-1])`` features."""
-        n, p, t, v, c = x.shape
-        diff = torch.cat([torch.zeros_like(x[:, :, :1]), x[:, :, 1:] - x[:, :, :-1]], dim=2)
-        h = torch.cat([x, diff], dim=-1)  # (N, P, T, V, 2C)
-        h = h.permute(0, 2, 3, 1, 4).reshape(n, t, v, p * 2 * c)  # (N, T, V, C')
+        n = x.shape[0]
+        h = self._layout(motion_input, x)  # (N, T, V, C')
         matmul_layout = False  # the "conv" layers come first, then the "matmul" ones
         for layer in self.layers:
             if layer.method == "matmul" and not matmul_layout:
-                h, matmul_layout = h.permute(2, 3, 1, 0), True  # (N, T, V, C) → (V, C, T, N)
+                h, matmul_layout = self._layout(to_matmul_layout, h), True
             h = layer(h)
         if not matmul_layout:
-            h = h.permute(2, 3, 1, 0)
+            h = self._layout(to_matmul_layout, h)
         windows = temporal_windows(h, kernel=4, stride=2, padding=1)  # (V, C, 4, T', N)
         t_out = windows.shape[3]
         weight, sigma = _weight_and_spectral_norm(self.final)
