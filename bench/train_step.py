@@ -41,7 +41,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--warmup", type=int, default=1, help="unmeasured iterations first")
     parser.add_argument("--bf16", action="store_true", help="bfloat16 autocast")
     parser.add_argument(
-        "--compile", action="store_true", help="torch.compile the generator (in the warm-up)"
+        "--compile",
+        action="store_true",
+        help="torch.compile the generator and some D kernels (in the warm-up)",
     )
     parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
     parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads")

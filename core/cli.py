@@ -53,7 +53,9 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--no-person-permutation", action="store_true")
     t.add_argument("--bf16", action="store_true", help="bfloat16 autocast")
     t.add_argument(
-        "--compile", action="store_true", help="torch.compile the generator (~1 min first)"
+        "--compile",
+        action="store_true",
+        help="torch.compile the generator and some D kernels (~1 min first)",
     )
     t.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:1 ...")
     t.add_argument("--threads", type=int, default=None, help="torch CPU threads")
