@@ -21,6 +21,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["train"]:
+        from core.allocator import tune_for_training
+
+        tune_for_training()  # before torch is imported
     args = build_parser().parse_args(argv)
     if args.command is None:
         from app.launch import launch

@@ -11,10 +11,15 @@ Progress goes to stderr; the last line of stdout is one JSON object (``ms_per_it
 median over the measured iterations).
 """
 
+# ruff: noqa: E402 (the allocator is tuned before torch is imported)
 from __future__ import annotations
 
 import argparse
 import tempfile
+
+from core.allocator import tune_for_training
+
+ALLOCATOR = tune_for_training()  # before torch is imported (huge pages, a heap that keeps memory)
 
 import torch
 
@@ -108,6 +113,7 @@ def main(argv: list[str] | None = None) -> dict:
         "bf16": args.bf16,
         "compile": args.compile,
         "d_filter_norm": config.d_filter_norm,
+        "allocator": ALLOCATOR,
         **machine_facts(device),
     }
     emit(result)

@@ -16,12 +16,17 @@ Progress goes to stderr; the last stdout line is one JSON object with every iter
 milliseconds per mode and their medians.
 """
 
+# ruff: noqa: E402 (the allocator is tuned before torch is imported)
 from __future__ import annotations
 
 import argparse
 import statistics
 import tempfile
 import time
+
+from core.allocator import tune_for_training
+
+ALLOCATOR = tune_for_training()  # before torch is imported (huge pages, a heap that keeps memory)
 
 import torch
 import torch.nn.functional as F
@@ -83,6 +88,7 @@ def main(argv: list[str] | None = None) -> dict:
         **{f"median_ms_{m}": round(statistics.median(v), 1) for m, v in times.items()},
         **{f"min_ms_{m}": min(v) for m, v in times.items()},
         "ms": times,
+        "allocator": ALLOCATOR,
         **machine_facts(torch.device("cpu")),
     }
     emit(result)
