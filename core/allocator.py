@@ -4,8 +4,9 @@ A training iteration allocates and frees tens of megabytes of activations many t
 over. With glibc's defaults, freed memory goes back to the kernel and comes back as fresh
 4 KiB pages that fault in again, thousands per iteration. `tune_for_training` makes
 PyTorch's large buffers use transparent huge pages and tells glibc to keep freed memory
-in the heap. At the NTU-2P bench shapes an iteration then takes about 8 % less, with no
-page faults left (``docs/performance.md``). The computation is the same.
+in the heap. At the NTU-2P bench shapes an iteration then took about a tenth less in
+alternating runs, with no page faults left (``docs/performance.md``). The computation
+is the same.
 """
 
 from __future__ import annotations
