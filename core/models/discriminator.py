@@ -289,9 +289,10 @@ _compiled_mix_bias_leaky_backward = torch.compile(_mix_bias_leaky_backward, dyna
 class _GatheredMixing(torch.autograd.Function):
     """``leaky_relu(mixing @ y + bias, slope)`` for ``y (B, J, C)``, ``bias (C,)``, from the
     mixing's `gather_tables` (``tables``: forward index and weight, then those of its
-    transpose), both passes compiled: each is one or two fused passes over the activations,
-    in float32 for bfloat16 input, where the dense product multiplies mostly zeros and the
-    bias and activation take passes of their own (``docs/performance.md``)."""
+    transpose). Both passes are compiled, each one or two fused passes over the
+    activations, computed in float32 for bfloat16 input. The dense path multiplies mostly
+    zeros and gives the bias and the activation passes of their own
+    (``docs/performance.md``)."""
 
     @staticmethod
     def forward(ctx, y: torch.Tensor, bias: torch.Tensor, tables, slope: float) -> torch.Tensor:
