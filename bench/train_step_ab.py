@@ -6,12 +6,14 @@ shapes and alternates, iteration by iteration, between two modes::
 
     python -m bench.train_step_ab [--rounds 30] [--threads 2]
 
-- ``before``: the session-5 computation: `F.linear` for every generator linear, the dense
-  joint mixing and eager layout copies in the discriminator, and the D steps' fakes from
-  one generator pass over all of them;
-- ``after``: the code as it is (`affine`, `use_compiled_kernels`, `_fakes_per_step`).
+- ``before``: the session-6 computation: the generator's no-grad attention over time in
+  the fused kernel in bfloat16, and the discriminator's gathered-mixing backward as one
+  fused pass that recomputes the activation's gradient at every non-zero;
+- ``after``: the code as it is (compiled, the no-grad attention runs the float32 math
+  kernel, as training does; the backward is `_leaky_bias_backward` then
+  `_gathered_mixing_to`).
 
-Both compute the same iteration (tests check each change against the old computation).
+Both compute the same iteration up to rounding (tests check each against a reference).
 Progress goes to stderr; the last stdout line is one JSON object with every iteration's
 milliseconds per mode and their medians.
 """
@@ -21,19 +23,60 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import tempfile
 import time
 
 from core.allocator import tune_for_training
 
 ALLOCATOR = tune_for_training()  # before torch is imported (huge pages, a heap that keeps memory)
 
+import tempfile
+
 import torch
 import torch.nn.functional as F
+from torch.autograd.function import once_differentiable
+from torch.nn.attention import SDPBackend, sdpa_kernel
 
+import core.models.discriminator as discriminator_module
 import core.models.generator as generator_module
 from bench.common import CONFIGS, emit, log, machine_facts, random_dataset, set_threads
 from core.training import Trainer, TrainingConfig
+
+MODE = {"after": True}  # read inside the compiled generator: dynamo keeps a graph per value
+
+
+def _session6_attention(q, k, v):
+    """Session 6: the no-grad fused kernel in the activations' dtype (bfloat16)."""
+    if torch.is_grad_enabled() or q.device.type != "cpu":
+        return AFTER_ATTENTION(q, k, v)
+    q, k, v = (t.transpose(1, 2) for t in (q, k, v))
+    with sdpa_kernel([SDPBackend.FLASH_ATTENTION, SDPBackend.MATH]):
+        return F.scaled_dot_product_attention(q, k, v).transpose(1, 2)
+
+
+def _session6_mixing_backward(grad, out, index_t, weight_t, slope: float):
+    pre = torch.where(out > 0, grad, grad * slope)
+    total = pre.to(torch.promote_types(pre.dtype, torch.float32)).sum((0, 1))
+    return discriminator_module.gathered_mixing(pre, index_t, weight_t), total.to(out.dtype)
+
+
+AFTER_ATTENTION = generator_module._fused_attention
+AFTER_MIXING_BACKWARD = discriminator_module._GatheredMixing.backward
+_compiled_session6_backward = torch.compile(_session6_mixing_backward, dynamic=False)
+
+
+def _switchable_attention(q, k, v):
+    return AFTER_ATTENTION(q, k, v) if MODE["after"] else _session6_attention(q, k, v)
+
+
+@once_differentiable
+def _switchable_mixing_backward(ctx, grad):
+    if MODE["after"]:
+        return AFTER_MIXING_BACKWARD(ctx, grad)
+    (out,) = ctx.saved_tensors
+    grad_y, grad_bias = _compiled_session6_backward(
+        grad.contiguous(), out, ctx.tables[2], ctx.tables[3], ctx.slope
+    )
+    return grad_y, grad_bias, None, None
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -44,28 +87,16 @@ def main(argv: list[str] | None = None) -> dict:
     set_threads(args.threads)
     dataset = random_dataset(CONFIGS["ntu2p"], clips_per_class=2, seed=0)
     config = TrainingConfig(iterations=10**6, batch_size=64, bf16=True, compile=True, seed=0)
-    affine, before_affine = generator_module.affine, {"on": True}
-
-    def switchable_affine(x, weight, bias):
-        return affine(x, weight, bias) if before_affine["on"] else F.linear(x, weight, bias)
-
-    generator_module.affine = switchable_affine
+    generator_module._fused_attention = _switchable_attention
+    discriminator_module._GatheredMixing.backward = staticmethod(_switchable_mixing_backward)
     try:
         with tempfile.TemporaryDirectory(prefix="bench-ab-") as out_dir:
             trainer = Trainer(dataset, out_dir, config)
-            per_step = trainer._fakes_per_step
-
-            def one_pass(z, labels, local):
-                with torch.no_grad(), trainer._autocast():
-                    return trainer._g_fakes(z, labels).float()
+            times: dict[str, list[float]] = {"before": [], "after": []}
 
             def use(mode: str) -> None:
-                after = mode == "after"
-                before_affine["on"] = after
-                trainer.discriminator.use_compiled_kernels(after)
-                trainer._fakes_per_step = per_step if after else one_pass
+                MODE["after"] = mode == "after"
 
-            times: dict[str, list[float]] = {"before": [], "after": []}
             for mode in times:  # compile both modes' graphs first
                 use(mode)
                 for _ in range(2):
@@ -78,7 +109,8 @@ def main(argv: list[str] | None = None) -> dict:
                     trainer.train_iteration()
                     series.append(round((time.perf_counter() - start) * 1000, 1))
     finally:
-        generator_module.affine = affine
+        generator_module._fused_attention = AFTER_ATTENTION
+        discriminator_module._GatheredMixing.backward = staticmethod(AFTER_MIXING_BACKWARD)
     result = {
         "config": "NTU-2P",
         "batch": 64,

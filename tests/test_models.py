@@ -58,6 +58,16 @@ def test_self_attention_matches_per_head_formula_values_and_gradients(tokens):
     torch.testing.assert_close(low.float(), want.detach(), atol=0.05, rtol=0.05)
 
 
+def test_compiled_attention_without_gradients_matches_per_head_formula():
+    torch.manual_seed(0)
+    attn = SelfAttention(GeneratorConfig(num_classes=3, width=40, heads=4)).eval()
+    x = torch.randn(6, 61, 40)
+    with torch.no_grad():
+        got = torch.compile(attn, dynamic=False)(x)  # the compiled CPU branch: math, float32
+        want = _reference_attention(attn, x)
+    torch.testing.assert_close(got, want, atol=1e-5, rtol=1e-5)
+
+
 def test_discriminator_parameter_count_near_reference():
     d = GraphDiscriminator(
         DiscriminatorConfig(num_classes=26, vertices=25, edges=list(NTU25.bones), persons=2)

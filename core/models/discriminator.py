@@ -276,21 +276,30 @@ def _mix_bias_leaky(y, index, weight, bias, slope: float) -> torch.Tensor:
     return F.leaky_relu(gathered_mixing(y, index, weight) + bias, slope)
 
 
-def _mix_bias_leaky_backward(grad, out, index_t, weight_t, slope: float):
-    pre = torch.where(out > 0, grad, grad * slope)  # through the activation (out > 0 ⇔ pre > 0)
-    total = pre.to(torch.promote_types(pre.dtype, torch.float32)).sum((0, 1))  # ≥ float32
-    return gathered_mixing(pre, index_t, weight_t), total.to(out.dtype)
+def _leaky_bias_backward(grad, out, slope: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The gradient before the activation, in ≥ float32 (``out > 0`` ⇔ its input > 0),
+    and the bias gradient, in ``out``'s dtype."""
+    grad = grad.to(torch.promote_types(grad.dtype, torch.float32))
+    pre = torch.where(out > 0, grad, grad * slope)
+    return pre, pre.sum((0, 1)).to(out.dtype)
+
+
+def _gathered_mixing_to(y, index, weight, dtype: torch.dtype) -> torch.Tensor:
+    return gathered_mixing(y, index, weight).to(dtype)
 
 
 _compiled_mix_bias_leaky = torch.compile(_mix_bias_leaky, dynamic=False)
-_compiled_mix_bias_leaky_backward = torch.compile(_mix_bias_leaky_backward, dynamic=False)
+# the backward in two passes, the activation's gradient kept: fused into one, the gather
+# recomputed it at every non-zero (docs/performance.md)
+_compiled_leaky_bias_backward = torch.compile(_leaky_bias_backward, dynamic=False)
+_compiled_gathered_mixing_to = torch.compile(_gathered_mixing_to, dynamic=False)
 
 
 class _GatheredMixing(torch.autograd.Function):
     """``leaky_relu(mixing @ y + bias, slope)`` for ``y (B, J, C)``, ``bias (C,)``, from the
     mixing's `gather_tables` (``tables``: forward index and weight, then those of its
-    transpose). Both passes are compiled, each one or two fused passes over the
-    activations, computed in float32 for bfloat16 input. The dense path multiplies mostly
+    transpose). Both passes are compiled, one or two fused passes over the activations
+    each, computed in float32 for bfloat16 input. The dense path multiplies mostly
     zeros and gives the bias and the activation passes of their own
     (``docs/performance.md``)."""
 
@@ -306,9 +315,8 @@ class _GatheredMixing(torch.autograd.Function):
     def backward(ctx, grad: torch.Tensor):
         (out,) = ctx.saved_tensors
         index_t, weight_t = ctx.tables[2], ctx.tables[3]
-        grad_y, grad_bias = _compiled_mix_bias_leaky_backward(
-            grad.contiguous(), out, index_t, weight_t, ctx.slope
-        )
+        pre, grad_bias = _compiled_leaky_bias_backward(grad.contiguous(), out, ctx.slope)
+        grad_y = _compiled_gathered_mixing_to(pre, index_t, weight_t, out.dtype)
         return grad_y, grad_bias, None, None
 
 

@@ -172,16 +172,17 @@ def short_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.
 def _fused_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """``scaled_dot_product_attention`` over the time axis; ``(b, s, heads, d)`` in and out.
 
-    On the CPU, the fused kernel serves inference; when gradients are needed the core runs
-    in float32 with the math kernel: the fused kernel's backward, and every bfloat16
-    backward, are several times slower there (``docs/performance.md``). Other devices pick
-    their own kernel.
+    On the CPU, the fused kernel serves eager inference. When gradients are needed, and
+    under ``torch.compile``, the core runs in float32 with the math kernel: the fused
+    kernel's backward, and every bfloat16 backward, are several times slower there, and
+    compiled, the math kernel's products and fused softmax beat the fused kernel at these
+    61-step, 25-wide heads (``docs/performance.md``). Other devices pick their own kernel.
     """
     q, k, v = (t.transpose(1, 2) for t in (q, k, v))
     dtype = q.dtype
     if q.device.type != "cpu":
         return F.scaled_dot_product_attention(q, k, v).transpose(1, 2)
-    if torch.is_grad_enabled():
+    if torch.is_grad_enabled() or torch.compiler.is_compiling():
         with sdpa_kernel([SDPBackend.MATH]):
             y = F.scaled_dot_product_attention(q.float(), k.float(), v.float())
         return y.to(dtype).transpose(1, 2)
