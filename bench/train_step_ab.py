@@ -6,12 +6,12 @@ shapes and alternates, iteration by iteration, between two modes::
 
     python -m bench.train_step_ab [--rounds 30] [--threads 2]
 
-- ``before``: the session-6 computation: the generator's no-grad attention over time in
-  the fused kernel in bfloat16, and the discriminator's gathered-mixing backward as one
-  fused pass that recomputes the activation's gradient at every non-zero;
-- ``after``: the code as it is (compiled, the no-grad attention runs the float32 math
-  kernel, as training does; the backward is `_leaky_bias_backward` then
-  `_gathered_mixing_to`).
+- ``before``: the session-6 computation: the generator's attention over time through SDPA
+  (the math kernel in float32 with gradients, the fused kernel in bfloat16 without), and
+  the discriminator's gathered-mixing backward as one fused pass that recomputes the
+  activation's gradient at every non-zero;
+- ``after``: the code as it is (`written_attention` in float32; `_leaky_bias_backward`
+  then `_gathered_mixing_to`).
 
 Both compute the same iteration up to rounding (tests check each against a reference).
 Progress goes to stderr; the last stdout line is one JSON object with every iteration's
@@ -45,10 +45,13 @@ MODE = {"after": True}  # read inside the compiled generator: dynamo keeps a gra
 
 
 def _session6_attention(q, k, v):
-    """Session 6: the no-grad fused kernel in the activations' dtype (bfloat16)."""
-    if torch.is_grad_enabled() or q.device.type != "cpu":
-        return AFTER_ATTENTION(q, k, v)
+    """Session 6 on the CPU: SDPA's math kernel in float32 with gradients, its fused kernel
+    in the activations' dtype (bfloat16) without."""
     q, k, v = (t.transpose(1, 2) for t in (q, k, v))
+    if torch.is_grad_enabled():
+        with sdpa_kernel([SDPBackend.MATH]):
+            y = F.scaled_dot_product_attention(q.float(), k.float(), v.float())
+        return y.to(q.dtype).transpose(1, 2)
     with sdpa_kernel([SDPBackend.FLASH_ATTENTION, SDPBackend.MATH]):
         return F.scaled_dot_product_attention(q, k, v).transpose(1, 2)
 

@@ -10,7 +10,12 @@ from core.models.discriminator import (
     gathered_mixing,
     temporal_windows,
 )
-from core.models.generator import ActFormerGenerator, GeneratorConfig, SelfAttention
+from core.models.generator import (
+    ActFormerGenerator,
+    GeneratorConfig,
+    SelfAttention,
+    written_attention,
+)
 from core.skeleton import NTU25
 
 
@@ -58,14 +63,26 @@ def test_self_attention_matches_per_head_formula_values_and_gradients(tokens):
     torch.testing.assert_close(low.float(), want.detach(), atol=0.05, rtol=0.05)
 
 
-def test_compiled_attention_without_gradients_matches_per_head_formula():
+def test_compiled_attention_matches_per_head_formula_values_and_gradients():
     torch.manual_seed(0)
     attn = SelfAttention(GeneratorConfig(num_classes=3, width=40, heads=4)).eval()
-    x = torch.randn(6, 61, 40)
-    with torch.no_grad():
-        got = torch.compile(attn, dynamic=False)(x)  # the compiled CPU branch: math, float32
-        want = _reference_attention(attn, x)
+    compiled = torch.compile(attn, dynamic=False)  # the CPU branch: `written_attention`
+    x = torch.randn(6, 61, 40, requires_grad=True)
+    got, want = compiled(x), _reference_attention(attn, x)
     torch.testing.assert_close(got, want, atol=1e-5, rtol=1e-5)
+    grads = [torch.autograd.grad(y.square().sum(), x)[0] for y in (got, want)]
+    torch.testing.assert_close(*grads, atol=1e-4, rtol=1e-4)
+    with torch.no_grad():
+        torch.testing.assert_close(compiled(x), want.detach(), atol=1e-5, rtol=1e-5)
+
+
+def test_written_attention_is_softmax_attention_for_large_scores():
+    torch.manual_seed(0)
+    q, k, v = (torch.randn(2, 3, 7, 5, dtype=torch.float64) * 30 for _ in range(3))
+    want = torch.softmax(q @ k.transpose(-1, -2) / 5**0.5, -1) @ v  # overflows without the max
+    torch.testing.assert_close(written_attention(q, k, v), want)
+    q.requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda t: written_attention(t, k, v), (q,))
 
 
 def test_discriminator_parameter_count_near_reference():

@@ -170,24 +170,37 @@ def short_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.
 
 
 def _fused_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """``scaled_dot_product_attention`` over the time axis; ``(b, s, heads, d)`` in and out.
+    """Attention over the time axis; ``(b, s, heads, d)`` in and out.
 
-    On the CPU, the fused kernel serves eager inference. When gradients are needed, and
-    under ``torch.compile``, the core runs in float32 with the math kernel: the fused
-    kernel's backward, and every bfloat16 backward, are several times slower there, and
-    compiled, the math kernel's products and fused softmax beat the fused kernel at these
-    61-step, 25-wide heads (``docs/performance.md``). Other devices pick their own kernel.
+    Other devices use `scaled_dot_product_attention` as it is. On the CPU the core runs in
+    float32: under ``torch.compile`` as `written_attention`, which inductor fuses better
+    than any SDPA kernel at these 61-step, 25-wide heads; eager, SDPA's math kernel when
+    gradients are needed (its fused kernel's backward, and every bfloat16 backward, are
+    several times slower there) and its fused kernel otherwise (``docs/performance.md``).
     """
     q, k, v = (t.transpose(1, 2) for t in (q, k, v))
     dtype = q.dtype
     if q.device.type != "cpu":
         return F.scaled_dot_product_attention(q, k, v).transpose(1, 2)
-    if torch.is_grad_enabled() or torch.compiler.is_compiling():
+    if torch.compiler.is_compiling():
+        return written_attention(q.float(), k.float(), v.float()).to(dtype).transpose(1, 2)
+    if torch.is_grad_enabled():
         with sdpa_kernel([SDPBackend.MATH]):
             y = F.scaled_dot_product_attention(q.float(), k.float(), v.float())
         return y.to(dtype).transpose(1, 2)
     with sdpa_kernel([SDPBackend.FLASH_ATTENTION, SDPBackend.MATH]):
         return F.scaled_dot_product_attention(q, k, v).transpose(1, 2)
+
+
+def written_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """``softmax(q kᵀ / √d) v`` for ``(b, heads, s, d)``, written out for inductor: the scale
+    goes on ``q`` (fused into its copy), the row maximum is subtracted inside the
+    exponential's pass, and the normalisation divides the ``(s, d)`` output rather than the
+    ``(s, s)`` weights. The maximum is a constant to autograd: the softmax does not depend
+    on it, so the gradients are the softmax's."""
+    scores = (q * q.shape[-1] ** -0.5) @ k.transpose(-1, -2)  # (b, heads, s, s)
+    weights = torch.exp(scores - scores.amax(-1, keepdim=True).detach())
+    return (weights @ v) / weights.sum(-1, keepdim=True)
 
 
 class TransformerBlock(nn.Module):
