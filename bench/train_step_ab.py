@@ -7,11 +7,11 @@ shapes and alternates, iteration by iteration, between two modes::
     python -m bench.train_step_ab [--rounds 30] [--threads 2]
 
 - ``before``: the session-6 computation: the generator's attention over time through SDPA
-  (the math kernel in float32 with gradients, the fused kernel in bfloat16 without), and
-  the discriminator's gathered-mixing backward as one fused pass that recomputes the
-  activation's gradient at every non-zero;
-- ``after``: the code as it is (`written_attention` in float32; `_leaky_bias_backward`
-  then `_gathered_mixing_to`).
+  (the math kernel in float32 with gradients, the fused kernel in bfloat16 without), its
+  attention over persons on float32 copies, and the discriminator's gathered-mixing
+  backward as one fused pass that recomputes the activation's gradient at every non-zero;
+- ``after``: the code as it is (`written_attention` in float32, `short_attention` on the
+  inputs as they are; `_leaky_bias_backward` then `_gathered_mixing_to`).
 
 Both compute the same iteration up to rounding (tests check each against a reference).
 Progress goes to stderr; the last stdout line is one JSON object with every iteration's
@@ -56,6 +56,14 @@ def _session6_attention(q, k, v):
         return F.scaled_dot_product_attention(q, k, v).transpose(1, 2)
 
 
+def _session6_short_attention(q, k, v):
+    """Session 6: the persons' attention on float32 copies of q, k and v."""
+    dtype = q.dtype
+    q, k, v = q.float(), k.float(), v.float()
+    scores = (q[:, :, None] * k[:, None]).sum(-1) * (q.shape[-1] ** -0.5)
+    return (scores.softmax(dim=2)[..., None] * v[:, None]).sum(2).to(dtype)
+
+
 def _session6_mixing_backward(grad, out, index_t, weight_t, slope: float):
     pre = torch.where(out > 0, grad, grad * slope)
     total = pre.to(torch.promote_types(pre.dtype, torch.float32)).sum((0, 1))
@@ -63,12 +71,19 @@ def _session6_mixing_backward(grad, out, index_t, weight_t, slope: float):
 
 
 AFTER_ATTENTION = generator_module._fused_attention
+AFTER_SHORT_ATTENTION = generator_module.short_attention
 AFTER_MIXING_BACKWARD = discriminator_module._GatheredMixing.backward
 _compiled_session6_backward = torch.compile(_session6_mixing_backward, dynamic=False)
 
 
 def _switchable_attention(q, k, v):
     return AFTER_ATTENTION(q, k, v) if MODE["after"] else _session6_attention(q, k, v)
+
+
+def _switchable_short_attention(q, k, v):
+    if MODE["after"]:
+        return AFTER_SHORT_ATTENTION(q, k, v)
+    return _session6_short_attention(q, k, v)
 
 
 @once_differentiable
@@ -91,6 +106,7 @@ def main(argv: list[str] | None = None) -> dict:
     dataset = random_dataset(CONFIGS["ntu2p"], clips_per_class=2, seed=0)
     config = TrainingConfig(iterations=10**6, batch_size=64, bf16=True, compile=True, seed=0)
     generator_module._fused_attention = _switchable_attention
+    generator_module.short_attention = _switchable_short_attention
     discriminator_module._GatheredMixing.backward = staticmethod(_switchable_mixing_backward)
     try:
         with tempfile.TemporaryDirectory(prefix="bench-ab-") as out_dir:
@@ -113,6 +129,7 @@ def main(argv: list[str] | None = None) -> dict:
                     series.append(round((time.perf_counter() - start) * 1000, 1))
     finally:
         generator_module._fused_attention = AFTER_ATTENTION
+        generator_module.short_attention = AFTER_SHORT_ATTENTION
         discriminator_module._GatheredMixing.backward = staticmethod(AFTER_MIXING_BACKWARD)
     result = {
         "config": "NTU-2P",

@@ -63,17 +63,22 @@ def test_self_attention_matches_per_head_formula_values_and_gradients(tokens):
     torch.testing.assert_close(low.float(), want.detach(), atol=0.05, rtol=0.05)
 
 
-def test_compiled_attention_matches_per_head_formula_values_and_gradients():
+@pytest.mark.parametrize("tokens", [2, 61])  # compiled `short_attention`, `written_attention`
+def test_compiled_attention_matches_per_head_formula_values_and_gradients(tokens):
     torch.manual_seed(0)
     attn = SelfAttention(GeneratorConfig(num_classes=3, width=40, heads=4)).eval()
-    compiled = torch.compile(attn, dynamic=False)  # the CPU branch: `written_attention`
-    x = torch.randn(6, 61, 40, requires_grad=True)
+    compiled = torch.compile(attn, dynamic=False)
+    x = torch.randn(6, tokens, 40, requires_grad=True)
     got, want = compiled(x), _reference_attention(attn, x)
     torch.testing.assert_close(got, want, atol=1e-5, rtol=1e-5)
     grads = [torch.autograd.grad(y.square().sum(), x)[0] for y in (got, want)]
     torch.testing.assert_close(*grads, atol=1e-4, rtol=1e-4)
     with torch.no_grad():
         torch.testing.assert_close(compiled(x), want.detach(), atol=1e-5, rtol=1e-5)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            low = compiled(x)
+    assert low.dtype == torch.bfloat16
+    torch.testing.assert_close(low.float(), want.detach(), atol=0.05, rtol=0.05)
 
 
 def test_written_attention_is_softmax_attention_for_large_scores():

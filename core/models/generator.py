@@ -160,13 +160,16 @@ def short_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.
 
     For the I-Former's 2–5 persons, broadcast products beat a batched matmul: no
     ``(b, heads, s, d)`` layout copies, and float32 element-wise work is faster than bfloat16
-    on the CPU. Returns ``(b, s, heads, d)`` in ``q``'s dtype.
+    on the CPU. Returns ``(b, s, heads, d)`` in ``q``'s dtype. Under ``torch.compile`` the
+    inputs are not copied to float32: the fused kernels compute in float32 anyway, and the
+    backward keeps the smaller bfloat16 inputs (``docs/performance.md``).
     """
     dtype = q.dtype
-    q, k, v = q.float(), k.float(), v.float()
-    scores = (q[:, :, None] * k[:, None]).sum(-1) * (q.shape[-1] ** -0.5)  # (b, s_q, s_k, heads)
-    weights = scores.softmax(dim=2)
-    return (weights[..., None] * v[:, None]).sum(2).to(dtype)
+    if not torch.compiler.is_compiling():
+        q, k, v = q.float(), k.float(), v.float()
+    scores = (q[:, :, None] * k[:, None]).sum(-1, dtype=torch.float32) * (q.shape[-1] ** -0.5)
+    weights = scores.softmax(dim=2)  # (b, s_q, s_k, heads)
+    return (weights[..., None] * v[:, None]).sum(2, dtype=torch.float32).to(dtype)
 
 
 def _fused_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
