@@ -70,7 +70,7 @@ def _session6_mixing_backward(grad, out, index_t, weight_t, slope: float):
     return discriminator_module.gathered_mixing(pre, index_t, weight_t), total.to(out.dtype)
 
 
-AFTER_ATTENTION = generator_module._fused_attention
+AFTER_ATTENTION = generator_module._time_attention
 AFTER_SHORT_ATTENTION = generator_module.short_attention
 AFTER_MIXING_BACKWARD = discriminator_module._GatheredMixing.backward
 _compiled_session6_backward = torch.compile(_session6_mixing_backward, dynamic=False)
@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> dict:
     set_threads(args.threads)
     dataset = random_dataset(CONFIGS["ntu2p"], clips_per_class=2, seed=0)
     config = TrainingConfig(iterations=10**6, batch_size=64, bf16=True, compile=True, seed=0)
-    generator_module._fused_attention = _switchable_attention
+    generator_module._time_attention = _switchable_attention
     generator_module.short_attention = _switchable_short_attention
     discriminator_module._GatheredMixing.backward = staticmethod(_switchable_mixing_backward)
     try:
@@ -128,7 +128,7 @@ def main(argv: list[str] | None = None) -> dict:
                     trainer.train_iteration()
                     series.append(round((time.perf_counter() - start) * 1000, 1))
     finally:
-        generator_module._fused_attention = AFTER_ATTENTION
+        generator_module._time_attention = AFTER_ATTENTION
         generator_module.short_attention = AFTER_SHORT_ATTENTION
         discriminator_module._GatheredMixing.backward = staticmethod(AFTER_MIXING_BACKWARD)
     result = {

@@ -151,7 +151,7 @@ class SelfAttention(nn.Module):
         if s <= SHORT_SEQUENCE:
             y = short_attention(q, k, v)
         else:
-            y = _fused_attention(q, k, v)
+            y = _time_attention(q, k, v)
         return self.proj(y.reshape(b, s, w))
 
 
@@ -172,7 +172,7 @@ def short_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.
     return (weights[..., None] * v[:, None]).sum(2, dtype=torch.float32).to(dtype)
 
 
-def _fused_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+def _time_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """Attention over the time axis; ``(b, s, heads, d)`` in and out.
 
     Other devices use `scaled_dot_product_attention` as it is. On the CPU the core runs in
