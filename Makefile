@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 SYSTEM_PACKAGES := xvfb xauth libxcb-icccm4 libxcb-keysyms1 libxcb-image0 libxcb-render-util0 \
 	libxcb-xinerama0 libxcb-shape0 libxkbcommon-x11-0 libxcb-cursor0 \
 	libgl1 libgl1-mesa-dri libegl1 libegl-mesa0
-SOURCES := core app viewers bench tests $(wildcard main.py)
+SOURCES := core app cli viewers bench tests $(wildcard main.py)
 
 .PHONY: venv run test lint format system-deps clean
 

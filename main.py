@@ -7,8 +7,8 @@ import sys
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from core.cli import add_subcommands
-    from viewers.cli import add_subcommands as add_rendering_subcommands
+    from cli.commands import add_subcommands
+    from cli.rendering import add_subcommands as add_rendering_subcommands
 
     parser = argparse.ArgumentParser(prog="main.py", description=__doc__)
     parser.add_argument("--screenshot", metavar="FILE.png", help="save a window screenshot, exit")
@@ -31,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
         from app.launch import launch
 
         return launch(args)
-    from core.cli import run_subcommand
+    from cli.commands import run_subcommand
 
     return run_subcommand(args)
 

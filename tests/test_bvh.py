@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from core.convert import add_convert_subcommand
+from cli.convert import add_convert_subcommand
 from core.data.bvh import (
     BANDAI_PATTERN,
     BVHError,
@@ -586,7 +586,7 @@ def test_writer_rejects_bad_input(tmp_path):
 
 
 def _convert(argv: list[str]) -> int:
-    from core.cli import run_subcommand
+    from cli.commands import run_subcommand
 
     parser = argparse.ArgumentParser(prog="main.py")
     add_convert_subcommand(parser.add_subparsers(dest="command"))

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import torch
 
+from cli.prepare import add_prepare_subcommand
 from core.data.amass import (
     UP_AXIS_TO_Y_UP,
     BabelSegment,
@@ -59,7 +60,7 @@ from core.data.ntu import (
     read_missing_list,
     sequence_to_motion,
 )
-from core.data.prepare import PrepareError, add_prepare_subcommand, prepare
+from core.data.prepare import PrepareError, prepare
 from core.data.windows import WindowSampler
 from core.representations import joints_to_limbs
 from core.rotations import axis_angle_to_matrix, rot6d_to_matrix

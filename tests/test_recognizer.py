@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-import core.eval_cli as eval_cli
+import cli.evaluation as eval_cli
 import core.recognition as recognition
+from cli.commands import run_subcommand
 from core.checkpoint import CheckpointError
-from core.cli import run_subcommand
 from core.evaluation import EvaluationError, evaluate, report_markdown, split_real
 from core.models.recognizer import (
     STANDARD_STRIDES,

@@ -8,7 +8,7 @@
 * ``OUT``: ``.npz`` (`Motion.save_npz`) or ``.bvh`` (`core.export.bvh.save_bvh`; several
   persons give ``OUT_p0.bvh``, ``OUT_p1.bvh`` ...).
 
-Bad input raises `ConvertError` (a ``ValueError``), which `core.cli.run_subcommand` prints
+Bad input raises `ConvertError` (a ``ValueError``), which `cli.commands.run_subcommand` prints
 as one line with exit status 2; nothing is written then (outputs are written atomically,
 after all input has been read).
 """

@@ -12,10 +12,10 @@ import os
 import sys
 from pathlib import Path
 
+from cli.convert import add_convert_subcommand
+from cli.evaluation import add_evaluation_subcommands
+from cli.prepare import add_prepare_subcommand
 from core.checkpoint import CheckpointError
-from core.convert import add_convert_subcommand
-from core.data.prepare import add_prepare_subcommand
-from core.eval_cli import add_evaluation_subcommands
 from core.motion import MotionFileError
 from core.prior import LengthScaleSpectrum
 from core.sampling import MotionSampler

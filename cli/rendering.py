@@ -1,6 +1,6 @@
 """Rendering subcommands of ``main.py``: ``montage``, ``plot-training`` and ``render``.
 
-Bad input raises ValueError, which ``core.cli.run_subcommand`` prints as one line on stderr
+Bad input raises ValueError, which ``cli.commands.run_subcommand`` prints as one line on stderr
 with exit status 2.
 """
 

@@ -1,7 +1,7 @@
 """Headless subcommands for the evaluation: ``train-recognizer`` and ``evaluate``.
 
 ``add_evaluation_subcommands(subparsers)`` adds both to ``main.py``'s parser; they follow the
-conventions of `core.cli` (bad input: one line on stderr, exit status 2, via
+conventions of `cli.commands` (bad input: one line on stderr, exit status 2, via
 ``run_subcommand``, which catches the ``ValueError`` subclasses raised here; files are
 written atomically).
 """
@@ -16,7 +16,7 @@ from pathlib import Path
 
 
 class EvaluationUsageError(ValueError):
-    """Bad command-line input (a ValueError, so ``core.cli.run_subcommand`` reports it)."""
+    """Bad command-line input (a ValueError, so ``cli.commands.run_subcommand`` reports it)."""
 
 
 def add_evaluation_subcommands(sub: argparse._SubParsersAction) -> None:
