@@ -279,3 +279,17 @@ def test_bad_arguments() -> None:
         synthetic_clips(0)
     with pytest.raises(ValueError, match="clips_per_action"):
         synthetic_clips(1, clips_per_action=-1)
+
+
+def test_synthetic_clip_is_the_data_sets_clip_at_that_place():
+    from core.data.synthetic import synthetic_clip, synthetic_clips
+
+    clips, labels, names = synthetic_clips(2, clips_per_action=3, seed=4)
+    position = int(np.flatnonzero(labels == names.index("hug"))[2])
+    clip = synthetic_clip("hug", 2, 2, seed=4)
+    np.testing.assert_array_equal(clip.joints, clips[position].joints)
+    assert clip.metadata["source"] == "synthetic" and clip.metadata["index"] == 2
+    with pytest.raises(ValueError, match="has no action 'walk'"):
+        synthetic_clip("walk", 2, 0)
+    with pytest.raises(ValueError, match="non-negative integer"):
+        synthetic_clip("hug", 2, -1)

@@ -21,7 +21,6 @@ import os
 from collections.abc import Callable
 from enum import StrEnum
 
-import numpy as np
 from PySide6.QtCore import QSignalBlocker, Qt, QTimer, Signal
 from PySide6.QtWidgets import (
     QComboBox,
@@ -44,7 +43,7 @@ from app.settings import LabSettings
 from app.state import MAX_SEED, AppState, Clip
 from core.data.cache import load_cache_motions, read_manifest, resolve_cache_spec
 from core.data.dataset import SYNTHETIC_CLIPS_PER_ACTION
-from core.data.synthetic import actions_for, synthesize
+from core.data.synthetic import synthetic_clip
 from core.motion import Motion
 from core.sampling import MotionSampler, SamplingError, available_default_persons
 from viewers.side_by_side import SideBySideScene, centred
@@ -65,18 +64,9 @@ class CompareMode(StrEnum):
 
 def real_clip(action: str, persons: int, index: int, seed: int = DATA_SEED) -> Motion:
     """Clip ``index`` of ``action`` in the synthetic data set for ``persons`` persons."""
-    names = actions_for(persons)
-    if action not in names:
-        raise ValueError(
-            f"the synthetic data set for {persons} person(s) has no action {action!r}; "
-            f"it has: {', '.join(names)}"
-        )
     if not 0 <= index < SYNTHETIC_CLIPS_PER_ACTION:
         raise ValueError(f"clip index must be 0..{SYNTHETIC_CLIPS_PER_ACTION - 1}, got {index}")
-    rng = np.random.default_rng((seed, names.index(action), index))
-    motion = synthesize(action, persons, rng)
-    motion.metadata.update(source="synthetic", index=index)
-    return motion
+    return synthetic_clip(action, persons, index, seed)
 
 
 class CacheClips:

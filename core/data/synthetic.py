@@ -1386,7 +1386,28 @@ def synthetic_clips(
     labels: list[int] = []
     for label, name in enumerate(names):
         for index in range(int(clips_per_action)):
-            rng = np.random.default_rng((int(seed), label, index))
-            clips.append(synthesize(name, persons, rng))
+            clips.append(_data_set_clip(name, persons, label, index, int(seed)))
             labels.append(label)
     return clips, np.asarray(labels, dtype=np.int64), names
+
+
+def synthetic_clip(action: str, persons: int, index: int, seed: int = 0) -> Motion:
+    """Clip ``index`` of ``action`` in the synthetic data set ``seed`` for ``persons``:
+    the very clip `synthetic_clips` (and so training) holds at that place, with ``source``
+    and ``index`` in its metadata. Raises ValueError for an action the data set lacks or a
+    negative index."""
+    names = actions_for(persons)
+    if action not in names:
+        raise ValueError(
+            f"the synthetic data set for {persons} person(s) has no action {action!r}; "
+            f"it has: {', '.join(names)}"
+        )
+    if not isinstance(index, (int, np.integer)) or isinstance(index, bool) or index < 0:
+        raise ValueError(f"clip index must be a non-negative integer, got {index!r}")
+    motion = _data_set_clip(action, persons, names.index(action), int(index), int(seed))
+    motion.metadata.update(source="synthetic", index=int(index))
+    return motion
+
+
+def _data_set_clip(action: str, persons: int, label: int, index: int, seed: int) -> Motion:
+    return synthesize(action, persons, np.random.default_rng((seed, label, index)))
