@@ -233,6 +233,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     elif spec != "none":
         single = _resolve_recognizer(spec, 1)
     real = _real_datasets(args.data, persons, args.real)
+    training = _real_datasets(args.data, persons, "train") if args.real == "test" else None
     result = evaluate(
         sampler,
         recognizer,
@@ -243,6 +244,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         seed=args.seed,
         batch_size=args.batch,
         progress=not args.no_progress,
+        training=training,
     )
     result["real_split"] = args.real
     write_text_atomic(out, json.dumps(result, indent=2) + "\n")

@@ -19,6 +19,10 @@ Protocol (`evaluate`):
    pairs) and Multimodality (20 same-class pairs per class) as mean ± 95 % interval over
    ``repeats`` draws.
 
+5. With the training split given: the memorisation check (`core.memorisation`) of up to
+   `MEMORISATION_PER_CLASS` generated samples and real reference samples per class, all
+   turned into joints with the training split's mean bone lengths.
+
 With fewer samples per class than feature dimensions (the protocol's 100 vs 256) the
 per-class covariances are singular; the FID is still defined and computed exactly, and the
 result lists this under ``notes``.
@@ -33,6 +37,7 @@ import numpy as np
 import torch
 
 from core.data.dataset import MotionDataset
+from core.memorisation import memorisation_summary, nearest_training_distances
 from core.metrics import (
     accuracy,
     diversity,
@@ -43,9 +48,11 @@ from core.metrics import (
     per_class_accuracy,
 )
 from core.recognition import TrainedRecognizer, clip_windows, dataset_hash
+from core.representations import limbs_to_joints
 
 DIVERSITY_PAIRS = 200
 MULTIMODALITY_PAIRS = 20
+MEMORISATION_PER_CLASS = 20  # queries per class and set for the nearest-training-clip check
 
 
 class EvaluationError(ValueError):
@@ -210,10 +217,12 @@ def evaluate(
     seed: int = 0,
     batch_size: int = 256,
     progress: bool = False,
+    training: MotionDataset | None = None,
 ) -> dict:
     """All metrics for ``sampler`` (a `MotionSampler` or any object with ``class_names``,
     ``persons``, ``skeleton``, ``latents(seeds)`` and ``generator(z, labels)`` returning
-    ``(n, P, T, V, C)``) against ``real``, plus the real-vs-real reference. JSON-able."""
+    ``(n, P, T, V, C)``) against ``real``, plus the real-vs-real reference, plus the
+    memorisation check against ``training`` when it is given. JSON-able."""
     if per_class < 2 or repeats < 1:
         raise EvaluationError(f"per_class must be ≥ 2 and repeats ≥ 1 (got {per_class}, {repeats})")
     check_compatible(sampler, recognizer)
@@ -277,6 +286,15 @@ def evaluate(
         )
     if single_person_recognizer is None:
         notes.append("no single-person recogniser given: FID^a not computed")
+    memorisation = None
+    if training is not None:
+        _check_real(sampler, training)
+        if training.representation != "limbs":
+            notes.append(f"memorisation check skipped: {training.representation} clips")
+        else:
+            memorisation = memorisation_check(
+                training, generated, gen_labels, windows[sample_idx], window_labels[sample_idx]
+            )
     return {
         "generator": getattr(sampler, "source", "") or "(in memory)",
         "recognizer": recognizer.source or "(in memory)",
@@ -303,8 +321,47 @@ def evaluate(
         },
         "generated": gen_metrics,
         "real": real_metrics,
+        "memorisation": memorisation,
         "notes": notes,
     }
+
+
+def _first_per_class(labels: np.ndarray, count: int) -> np.ndarray:
+    return np.concatenate([np.flatnonzero(labels == c)[:count] for c in np.unique(labels)])
+
+
+def memorisation_check(
+    training: MotionDataset,
+    generated: torch.Tensor,
+    generated_labels: np.ndarray,
+    real: torch.Tensor,
+    real_labels: np.ndarray,
+    per_class: int = MEMORISATION_PER_CLASS,
+) -> dict:
+    """Nearest-training-clip distances of generated and real ``(n, P, T, V, 3)`` limb
+    windows (`core.memorisation.memorisation_summary`, plus the query counts)."""
+    lengths, skeleton = training.bone_lengths, training.skeleton
+
+    def joints(limbs: torch.Tensor) -> np.ndarray:
+        return limbs_to_joints(limbs.float(), lengths, skeleton).numpy()
+
+    train_joints = [joints(c) for c in training.clips]
+    train_labels = training.labels.numpy()
+    distances = {}
+    for name, clips, labels in (
+        ("generated", generated, generated_labels),
+        ("real", real, real_labels),
+    ):
+        chosen = _first_per_class(np.asarray(labels), per_class)
+        queries = joints(clips[torch.as_tensor(chosen)])
+        distances[name] = nearest_training_distances(
+            list(queries), labels[chosen], train_joints, train_labels, skeleton
+        )
+    summary = memorisation_summary(distances["generated"], distances["real"])
+    summary.update(
+        generated_queries=len(distances["generated"]), real_queries=len(distances["real"])
+    )
+    return summary
 
 
 def _fmt(value, digits: int = 3) -> str:
@@ -347,5 +404,14 @@ def report_markdown(result: dict) -> str:
         f"Samples: {sizes['generated']} generated, {sizes['real_samples']} real (reference), "
         f"{sizes['real_statistics']} real windows for the statistics.",
     ]
+    memo = result.get("memorisation")
+    if memo:
+        lines += [
+            "",
+            "Nearest training clip (mean per-joint error, m): generated median "
+            f"{memo['generated_median_m']:.3f} (5th percentile {memo['generated_p5_m']:.3f}), "
+            f"held-out real median {memo['real_median_m']:.3f} (5th percentile "
+            f"{memo['real_p5_m']:.3f}); ratio {_fmt(memo['ratio'], 2)} (near 0: copies).",
+        ]
     lines += [f"Note: {n}" for n in result.get("notes", [])]
     return "\n".join(lines) + "\n"

@@ -278,6 +278,21 @@ def test_generator_ignoring_labels_scores_worse(split, trained):
     assert "| Generated |" in table and "| Real (reference) |" in table and "| walk |" in table
 
 
+def test_memorisation_check_tells_a_copying_generator_from_a_novel_one(split, trained):
+    train, test = split
+    recognizer = load_recognizer(trained[0])
+    kw = dict(per_class=6, repeats=2, seed=0, training=train)
+    copying = evaluate(FakeSampler(train, True), recognizer, test, **kw)["memorisation"]
+    novel = evaluate(FakeSampler(test, True), recognizer, test, **kw)["memorisation"]
+    assert copying["generated_median_m"] < 1e-4 and copying["ratio"] < 0.01
+    assert novel["ratio"] > 0.5  # held-out clips are as far from training as the reference
+    assert copying["real_median_m"] == novel["real_median_m"] > 0.01
+    assert copying["generated_queries"] == 60
+    assert evaluate(FakeSampler(train, True), recognizer, test, per_class=4, repeats=1)[
+        "memorisation"
+    ] is None
+
+
 def test_mismatched_recognizer_is_refused_naming_both(split, trained):
     train, _ = split
     recognizer = load_recognizer(trained[0])
