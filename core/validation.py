@@ -1,0 +1,139 @@
+"""Scores a generator during training: Accuracy, FID_w and FID_m on a validation split.
+
+A `ValidationScorer` is built once per run: a recogniser that fits the training data, the
+recogniser features of every non-overlapping window of a validation split (neither the
+training nor the held-out split: for the synthetic data another data seed), and a fixed set
+of latents, ``per_class`` per class from fixed seeds. `ValidationScorer.score` then runs the
+generator on those latents and compares the features of its output with the validation
+statistics, so two scores of a run differ only because the weights did.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from core.data.dataset import MotionDataset
+from core.metrics import accuracy, fid_per_class, frechet_distance
+from core.prior import GaussianProcessPrior
+from core.recognition import TrainedRecognizer, clip_windows, dataset_hash
+
+SYNTHETIC_VALIDATION_SEED = 2  # training uses data seed 0, the held-out split seed 1
+LATENT_SEED_BASE = 1_000_000_007  # far from the seeds users and `evaluate` draw
+
+
+class ValidationError(ValueError):
+    """The recogniser or the validation split cannot score this run."""
+
+
+@dataclass(frozen=True)
+class ValidationScores:
+    iteration: int
+    accuracy: float
+    fid_w: float
+    fid_m: float
+
+    def to_dict(self) -> dict:
+        return {
+            "iteration": self.iteration,
+            "val_accuracy": self.accuracy,
+            "val_fid_w": self.fid_w,
+            "val_fid_m": self.fid_m,
+        }
+
+
+def check_fits(recognizer: TrainedRecognizer, dataset: MotionDataset, what: str) -> None:
+    """Refuse a recogniser whose classes, persons or skeleton differ from ``dataset``'s."""
+    problems = []
+    if tuple(recognizer.class_names) != tuple(dataset.class_names):
+        problems.append(f"classes {list(recognizer.class_names)} vs {list(dataset.class_names)}")
+    if recognizer.persons != dataset.persons:
+        problems.append(f"{recognizer.persons} vs {dataset.persons} person(s)")
+    if tuple(recognizer.skeleton.parents) != tuple(dataset.skeleton.parents):
+        problems.append(f"skeleton {recognizer.skeleton.name} vs {dataset.skeleton.name}")
+    if problems:
+        raise ValidationError(
+            f"recogniser {recognizer.source or '(in memory)'} does not fit {what} "
+            f"{dataset.name!r}: " + "; ".join(problems)
+        )
+
+
+def check_disjoint(training: MotionDataset, validation: MotionDataset) -> None:
+    """Refuse a validation split that shares a clip with the training split."""
+    if dataset_hash(training) == dataset_hash(validation):
+        raise ValidationError(f"the validation split {validation.name!r} is the training split")
+    seen = {(tuple(c.shape), c.flatten()[:64].numpy().tobytes()) for c in training.clips}
+    shared = sum(
+        (tuple(c.shape), c.flatten()[:64].numpy().tobytes()) in seen for c in validation.clips
+    )
+    if shared:
+        raise ValidationError(
+            f"the validation split {validation.name!r} shares {shared} clip(s) with the "
+            f"training split {training.name!r}"
+        )
+
+
+class ValidationScorer:
+    """Fixed latents + validation statistics; ``score(generator, iteration)``."""
+
+    def __init__(
+        self,
+        recognizer: TrainedRecognizer,
+        validation: MotionDataset,
+        prior: GaussianProcessPrior,
+        persons_per_latent: int | None = None,
+        per_class: int = 20,
+        batch_size: int = 256,
+    ) -> None:
+        """``persons_per_latent``: the person count for unshared latents, None when shared."""
+        check_fits(recognizer, validation, "the validation split")
+        if per_class < 2:
+            raise ValidationError(f"per_class must be ≥ 2, got {per_class}")
+        self.recognizer, self.batch_size = recognizer, batch_size
+        classes = validation.num_classes
+        self.labels = np.repeat(np.arange(classes), per_class)
+        draws = [
+            prior.sample(1, torch.Generator().manual_seed(LATENT_SEED_BASE + i), persons_per_latent)
+            for i in range(len(self.labels))
+        ]
+        self.latents = torch.cat(draws)
+        windows, labels, _ = clip_windows(validation, prior.frames)
+        self.real_labels = labels.numpy()
+        missing = [
+            validation.class_names[c] for c in range(classes) if (self.real_labels == c).sum() < 2
+        ]
+        if missing:
+            raise ValidationError(
+                f"validation split {validation.name!r}: fewer than 2 windows of "
+                f"{prior.frames} frames for {', '.join(missing)}"
+            )
+        self.real_features, _ = recognizer.features_and_logits(windows, batch_size)
+
+    @torch.no_grad()
+    def score(self, generator: torch.nn.Module, iteration: int) -> ValidationScores:
+        """Score ``generator`` (left in the mode it was in) on the fixed latents."""
+        was_training = generator.training
+        generator.eval()
+        try:
+            device = next(generator.parameters()).device
+            outputs = []
+            for start in range(0, len(self.labels), self.batch_size):
+                z = self.latents[start : start + self.batch_size].to(device)
+                labels = torch.as_tensor(
+                    self.labels[start : start + self.batch_size], device=device
+                )
+                outputs.append(generator(z, labels).float().cpu())
+        finally:
+            generator.train(was_training)
+        features, logits = self.recognizer.features_and_logits(torch.cat(outputs), self.batch_size)
+        fid_m, _ = fid_per_class(
+            features, self.labels, self.real_features, self.real_labels, warn_singular=False
+        )
+        return ValidationScores(
+            iteration=int(iteration),
+            accuracy=accuracy(logits.argmax(1), self.labels),
+            fid_w=frechet_distance(features, self.real_features, warn_singular=False),
+            fid_m=fid_m,
+        )

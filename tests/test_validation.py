@@ -1,0 +1,76 @@
+"""In-training scores: fixed latents, a recognisable generator scoring better than noise,
+refusals of unusable recognisers and overlapping splits."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from torch import nn
+
+from core.data.dataset import synthetic_dataset
+from core.prior import GaussianProcessPrior
+from core.recognition import clip_windows, default_recognizer_path, load_recognizer
+from core.validation import ValidationError, ValidationScorer, check_disjoint
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+
+class WindowsGenerator(nn.Module):
+    """'Generates' the real windows of the requested class (or noise), latent → window."""
+
+    def __init__(self, dataset, noise: bool = False) -> None:
+        super().__init__()
+        windows, labels, _ = clip_windows(dataset)
+        self.pool = [windows[labels == c] for c in range(dataset.num_classes)]
+        self.noise = noise
+        self.scale = nn.Parameter(torch.ones(()))
+
+    def forward(self, z: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        picks = (z[:, 0, 0].abs() * 1e4).long()
+        out = torch.stack(
+            [
+                self.pool[c][i % len(self.pool[c])]
+                for c, i in zip(labels.tolist(), picks.tolist(), strict=True)
+            ]
+        )
+        return torch.randn_like(out) if self.noise else out * self.scale
+
+
+@pytest.fixture(scope="module")
+def scorer_and_data():
+    recognizer = load_recognizer(default_recognizer_path(1))
+    validation = synthetic_dataset(1, seed=2, clips_per_action=4)
+    other = synthetic_dataset(1, seed=1, clips_per_action=3)
+    scorer = ValidationScorer(recognizer, validation, GaussianProcessPrior(60, 8), per_class=4)
+    return scorer, validation, other
+
+
+def test_a_recognisable_generator_scores_better_than_noise(scorer_and_data):
+    scorer, _, other = scorer_and_data
+    good = scorer.score(WindowsGenerator(other), iteration=7)
+    bad = scorer.score(WindowsGenerator(other, noise=True), iteration=7)
+    assert good.iteration == 7 and good.accuracy > 0.9 and bad.accuracy < 0.5
+    assert good.fid_w < bad.fid_w / 5 and good.fid_m < bad.fid_m
+    assert scorer.score(WindowsGenerator(other), iteration=7) == good  # fixed latents
+    assert set(good.to_dict()) == {"iteration", "val_accuracy", "val_fid_w", "val_fid_m"}
+
+
+def test_the_generator_mode_is_restored(scorer_and_data):
+    scorer, _, other = scorer_and_data
+    generator = WindowsGenerator(other).train()
+    scorer.score(generator, 0)
+    assert generator.training
+
+
+def test_unusable_recogniser_and_overlapping_splits_are_refused(scorer_and_data):
+    _, validation, other = scorer_and_data
+    two_person = load_recognizer(default_recognizer_path(2))
+    with pytest.raises(ValidationError, match="does not fit the validation split"):
+        ValidationScorer(two_person, validation, GaussianProcessPrior(60, 8))
+    with pytest.raises(ValidationError, match="is the training split"):
+        check_disjoint(validation, validation)
+    subset = type(validation)(**{**validation.__dict__, "clips": validation.clips[:3],
+                                "labels": validation.labels[:3], "name": "part"})  # fmt: skip
+    with pytest.raises(ValidationError, match="shares 3 clip"):
+        check_disjoint(validation, subset)
+    check_disjoint(other, validation)  # different data seeds: disjoint
