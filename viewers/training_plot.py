@@ -40,9 +40,14 @@ def smooth(values: list[float], window: int) -> list[float]:
 
 
 def plot_runs(runs: dict[str, list[dict]], out: str | os.PathLike, window: int = 10) -> None:
-    """Two panels (losses; D(real) and D(fake)) with one line per run and quantity."""
-    fig, (losses, scores) = plt.subplots(1, 2, figsize=(11, 4), dpi=110)
-    for name, rows in runs.items():
+    """Losses and D(real) / D(fake), one line per run and quantity; with a third and fourth
+    panel (validation Accuracy and FID_w) when a run logged validation scores."""
+    steps = {name: [r for r in rows if "d_loss" in r] for name, rows in runs.items()}
+    scored = {name: [r for r in rows if "val_fid_w" in r] for name, rows in runs.items()}
+    panels = 4 if any(scored.values()) else 2
+    fig, axes = plt.subplots(1, panels, figsize=(5.5 * panels, 4), dpi=110)
+    losses, scores = axes[0], axes[1]
+    for name, rows in steps.items():
         it = [r["iteration"] for r in rows]
         for key, style in (("d_loss", "-"), ("g_loss", "--")):
             losses.plot(it, smooth([r[key] for r in rows], window), style, label=f"{name} {key}")
@@ -50,7 +55,15 @@ def plot_runs(runs: dict[str, list[dict]], out: str | os.PathLike, window: int =
             scores.plot(it, smooth([r[key] for r in rows], window), style, label=f"{name} {key}")
     losses.set(title="losses", xlabel="iteration")
     scores.set(title="discriminator scores", xlabel="iteration")
-    for ax in (losses, scores):
+    if panels == 4:
+        accuracy, fid = axes[2], axes[3]
+        for name, rows in scored.items():
+            it = [r["iteration"] for r in rows]
+            accuracy.plot(it, [100 * r["val_accuracy"] for r in rows], "o-", ms=3, label=name)
+            fid.plot(it, [r["val_fid_w"] for r in rows], "o-", ms=3, label=name)
+        accuracy.set(title="validation Accuracy (%)", xlabel="iteration", ylim=(0, 100))
+        fid.set(title="validation FID_w", xlabel="iteration", yscale="log")
+    for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()

@@ -1,0 +1,28 @@
+"""The training figure: validation panels appear only when a run logged validation scores."""
+
+import json
+
+from PIL import Image
+
+from viewers.training_plot import plot_runs, read_metrics
+
+
+def _log(folder, with_scores: bool):
+    rows = [
+        {"iteration": i, "d_loss": 1.0 / i, "g_loss": 0.5, "d_real": 0.2, "d_fake": -0.2}
+        for i in range(1, 6)
+    ]
+    if with_scores:
+        rows.insert(3, {"iteration": 3, "val_accuracy": 0.4, "val_fid_w": 9.0, "val_fid_m": 12.0})
+        rows.append({"iteration": 5, "val_accuracy": 0.7, "val_fid_w": 3.0, "val_fid_m": 5.0})
+    folder.mkdir()
+    (folder / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return read_metrics(folder)
+
+
+def test_validation_scores_add_two_panels(tmp_path):
+    plain, scored = _log(tmp_path / "a", False), _log(tmp_path / "b", True)
+    plot_runs({"a": plain}, tmp_path / "plain.png", window=2)
+    plot_runs({"a": plain, "b": scored}, tmp_path / "scored.png", window=2)
+    with Image.open(tmp_path / "plain.png") as a, Image.open(tmp_path / "scored.png") as b:
+        assert b.width > 1.8 * a.width and a.height == b.height
