@@ -12,8 +12,11 @@ Nothing is ever unpickled.
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
 import os
+import re
 from pathlib import Path
 
 import torch
@@ -28,6 +31,28 @@ MODEL_FORMAT_VERSION = 1
 
 class CheckpointError(ValueError):
     """A checkpoint is missing, corrupt, or not what the caller expected."""
+
+
+MAX_JSON_DEPTH = 64  # deeper nesting is refused before parsing (no description needs it)
+_STRINGS = re.compile(r'"(?:[^"\\]|\\.)*"')
+_BRACKETS = re.compile(r"[\[\]{}]")
+
+
+def _refuse_constant(name: str):
+    raise ValueError(f"non-finite number {name} is not allowed")
+
+
+def parse_json(text: str, where: str) -> object:
+    """``json.loads`` for the project's descriptions: NaN and Infinity literals, nesting
+    deeper than `MAX_JSON_DEPTH` and malformed text raise `CheckpointError` naming ``where``."""
+    brackets = _BRACKETS.findall(_STRINGS.sub("", text))
+    depth = itertools.accumulate(1 if b in "[{" else -1 for b in brackets)
+    if max(depth, default=0) > MAX_JSON_DEPTH:
+        raise CheckpointError(f"{where}: JSON nested deeper than {MAX_JSON_DEPTH} levels")
+    try:
+        return json.loads(text, parse_constant=_refuse_constant)
+    except (ValueError, RecursionError) as exc:
+        raise CheckpointError(f"{where}: not valid JSON ({exc})") from None
 
 
 def save_tensors(path: str | os.PathLike, tensors: dict[str, torch.Tensor], meta: dict) -> None:
@@ -47,9 +72,13 @@ def load_tensors(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], dict
 
         with safe_open(str(path), framework="pt") as f:
             header = f.metadata() or {}
-        meta = json.loads(header.get("json", "{}"))
-    except (SafetensorError, OSError, ValueError, json.JSONDecodeError) as exc:
+    except (SafetensorError, OSError, ValueError, MemoryError, OverflowError) as exc:
         raise CheckpointError(f"{path}: not a readable safetensors checkpoint ({exc})") from None
+    meta = parse_json(header.get("json", "{}"), f"{path} (header metadata)")
+    if not isinstance(meta, dict):
+        raise CheckpointError(
+            f"{path}: header metadata is {type(meta).__name__}, expected an object"
+        )
     return tensors, meta
 
 
@@ -101,12 +130,60 @@ def load_model_files(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], 
             f"{info_path}: model description (JSON) not found next to {path.name}"
         )
     try:
-        info = json.loads(info_path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise CheckpointError(f"{info_path}: not valid JSON ({exc})") from None
+        text = info_path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{info_path}: cannot read the model description ({exc})") from None
+    info = parse_json(text, str(info_path))
+    if not isinstance(info, dict):
+        raise CheckpointError(f"{info_path}: expected a JSON object, got {type(info).__name__}")
     if info.get("format") != MODEL_FORMAT:
         raise CheckpointError(
             f"{info_path}: field 'format' is {info.get('format')!r}, expected {MODEL_FORMAT!r}"
         )
+    check_model_description(info, str(info_path))
     tensors, _ = load_tensors(path)
+    for key, tensor in tensors.items():
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            raise CheckpointError(f"{path}: tensor {key!r} holds NaN or infinite values")
     return tensors, info
+
+
+def _field_error(where: str, field: str, expected: str, value) -> CheckpointError:
+    shown = repr(value)
+    shown = shown if len(shown) <= 60 else shown[:57] + "..."
+    return CheckpointError(f"{where}: field {field!r} must be {expected}, got {shown}")
+
+
+MAX_GENERATOR_SIZE = 1 << 16  # bound for every integer of a generator config (depth: 256)
+
+
+def check_model_description(info: dict, where: str) -> None:
+    """The fields a sampler reads, with their types and ranges, or `CheckpointError`."""
+    names = info.get("class_names")
+    if not (isinstance(names, list) and names and all(isinstance(n, str) and n for n in names)):
+        raise _field_error(where, "class_names", "a non-empty list of names", names)
+    fps = info.get("fps")
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not 0 < fps <= 10_000:
+        raise _field_error(where, "fps", "a number in (0, 10000]", fps)
+    lengths = info.get("bone_lengths")
+    if not (
+        isinstance(lengths, list)
+        and lengths
+        and all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v >= 0
+            for v in lengths
+        )
+    ):
+        raise _field_error(where, "bone_lengths", "a list of finite lengths ≥ 0", lengths)
+    if not isinstance(info.get("skeleton"), dict):
+        raise _field_error(where, "skeleton", "an object", info.get("skeleton"))
+    generator = info.get("generator")
+    if not isinstance(generator, dict):
+        raise _field_error(where, "generator", "an object (the generator config)", generator)
+    for key, value in generator.items():
+        if isinstance(value, int) and not isinstance(value, bool):
+            limit = 256 if key == "depth" else MAX_GENERATOR_SIZE
+            if not 0 <= value <= limit:
+                raise _field_error(where, f"generator.{key}", f"an integer in 0..{limit}", value)
+        elif isinstance(value, float) and not math.isfinite(value):
+            raise _field_error(where, f"generator.{key}", "a finite number", value)
