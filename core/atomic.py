@@ -44,3 +44,23 @@ def write_text_atomic(target: str | os.PathLike, text: str) -> None:
 def write_bytes_atomic(target: str | os.PathLike, data: bytes) -> None:
     with atomic_path(target) as tmp:
         tmp.write_bytes(data)
+
+
+def stale_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Temporary files `atomic_path` left in ``folder`` when its process was killed
+    mid-write (``.NAME.XXXX.tmpSUFFIX``)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    return sorted(
+        p for p in folder.iterdir() if p.is_file() and p.name.startswith(".") and ".tmp" in p.name
+    )
+
+
+def remove_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Delete `stale_temporaries` of ``folder`` (call only when no writer is running there,
+    e.g. when a run resumes); returns what was removed."""
+    removed = stale_temporaries(folder)
+    for path in removed:
+        path.unlink(missing_ok=True)
+    return removed

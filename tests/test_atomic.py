@@ -1,4 +1,5 @@
 import os
+from pathlib import Path
 
 import pytest
 
@@ -29,3 +30,25 @@ def test_atomic_write_uses_normal_permissions(tmp_path):
 def test_atomic_write_needs_existing_folder(tmp_path):
     with pytest.raises(FileNotFoundError, match="does not exist"):
         write_text_atomic(tmp_path / "missing" / "f.txt", "x")
+
+
+def test_temporaries_left_by_a_killed_writer_are_found_and_removed(tmp_path):
+    import subprocess
+    import sys
+
+    from core.atomic import remove_stale_temporaries, stale_temporaries
+
+    (tmp_path / "keep.json").write_text("{}")
+    (tmp_path / ".hidden_but_not_temporary").write_text("x")
+    script = (
+        "import os, sys\n"
+        "from core.atomic import atomic_path\n"
+        f"with atomic_path({str(tmp_path / 'state.safetensors')!r}) as tmp:\n"
+        "    tmp.write_bytes(b'half')\n"
+        "    os._exit(9)\n"  # killed mid-write: no cleanup runs
+    )
+    subprocess.run([sys.executable, "-c", script], check=False, cwd=Path(__file__).parents[1])
+    left = stale_temporaries(tmp_path)
+    assert len(left) == 1 and left[0].name.startswith(".state.safetensors.")
+    assert remove_stale_temporaries(tmp_path) == left
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".hidden_but_not_temporary", "keep.json"]
