@@ -1,0 +1,246 @@
+"""Conditional CSGN baseline: a graph-convolutional sequence generator fed by a GP latent.
+
+* `CSGNGenerator` — the latent sequence ``z (N, T, C0)`` (drawn by the caller from
+  `core.prior.GaussianProcessPrior`) starts on a one-vertex graph; each `UpsamplingBlock`
+  refines the graph one level of the skeleton's coarsening pyramid in reverse (NTU-25:
+  1 → 5 → 11 → 25) by unpooling with the transposed pooling matrix, then mixes neighbours
+  with a graph convolution over the level's hop partitions and mixes time with a temporal
+  convolution. A linear head per vertex gives every person's pose.
+* `ConditionalBatchNorm` — the action enters through per-class scale and shift after every
+  batch-norm (how the ActFormer paper makes CSGN conditional).
+* Its discriminator is the project's `core.models.discriminator.GraphDiscriminator`, whose
+  projection term is the conditional half; `discriminator_config` builds a matching config.
+  The two are trained with the hinge loss like ActFormer.
+
+Several persons share the graph: their channels are concatenated per vertex.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from core.models.action2motion import Representation, shape_motion_output, validate_motion_fields
+from core.models.discriminator import DiscriminatorConfig
+from core.skeleton import (
+    NTU25,
+    SMPL24_WITH_TRANSLATION_EDGES,
+    adjacency_from_edges,
+    coarsening_pyramid,
+    hop_partitions,
+)
+
+SLOPE = 0.2  # negative slope of the leaky ReLUs
+
+
+def default_edges(vertices: int, representation: str) -> list[tuple[int, int]]:
+    """Built-in vertex graph of a 25-vertex representation: NTU-25 limbs, SMPL-24 + translation."""
+    if vertices == 25:
+        edges = NTU25.bones if representation == "limbs" else SMPL24_WITH_TRANSLATION_EDGES
+        return [tuple(e) for e in edges]
+    raise ValueError(
+        f"CSGNConfig.edges is empty and there is no built-in graph for {vertices} vertices; "
+        "pass the representation's edges"
+    )
+
+
+@dataclass
+class CSGNConfig:
+    """Sizes of the conditional CSGN generator.
+
+    ``widths`` are the channels per graph level from the one-vertex top to the full graph,
+    one more entry than the pyramid has levels (NTU-25: 4). CSGN has no public code; these
+    sizes are this project's choice. ``lr``, ``batch_size`` and ``d_steps`` are the training
+    settings the ActFormer paper uses for every method (Adam betas (0, 0.999)).
+    """
+
+    num_classes: int
+    vertices: int = 25
+    channels: int = 3
+    persons: int = 1
+    frames: int = 60
+    representation: Representation = "limbs"
+    edges: list[tuple[int, int]] = field(default_factory=list)
+    latent_channels: int = 120
+    widths: tuple[int, ...] = (256, 128, 64, 32)
+    kernel: int = 3
+    lr: float = 2e-4
+    batch_size: int = 64
+    d_steps: int = 4
+
+    def __post_init__(self) -> None:
+        validate_motion_fields(self, "CSGNConfig")
+        if not self.edges:
+            self.edges = default_edges(self.vertices, self.representation)
+        self.edges = [tuple(int(v) for v in e) for e in self.edges]
+        for e in self.edges:
+            if len(e) != 2 or not all(0 <= v < self.vertices for v in e):
+                raise ValueError(
+                    f"CSGNConfig.edges: {e} is not a pair of vertices in 0..{self.vertices - 1}"
+                )
+        self.widths = tuple(int(w) for w in self.widths)
+        levels = len(coarsening_pyramid(adjacency_from_edges(self.vertices, self.edges)))
+        if len(self.widths) != levels + 1 or min(self.widths) < 1:
+            raise ValueError(
+                f"CSGNConfig.widths needs {levels + 1} positive entries (one per graph level, "
+                f"coarsest first), got {self.widths}"
+            )
+        if self.latent_channels < 1:
+            raise ValueError(
+                f"CSGNConfig.latent_channels must be positive, got {self.latent_channels}"
+            )
+        if self.kernel < 1 or self.kernel % 2 == 0:
+            raise ValueError(f"CSGNConfig.kernel must be a positive odd number, got {self.kernel}")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["edges"] = [list(e) for e in self.edges]
+        d["widths"] = list(self.widths)
+        return d
+
+
+def discriminator_config(cfg: CSGNConfig, **overrides) -> DiscriminatorConfig:
+    """A `DiscriminatorConfig` for the same classes, graph, channels and persons."""
+    fields = dict(
+        num_classes=cfg.num_classes,
+        vertices=cfg.vertices,
+        edges=list(cfg.edges),
+        channels=cfg.channels,
+        persons=cfg.persons,
+    )
+    return DiscriminatorConfig(**(fields | overrides))
+
+
+def upsampling_levels(vertices: int, edges) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Graph levels from one vertex up to the full graph, coarsest first.
+
+    Returns one ``(unpooling (V_fine, V_coarse), partitions (2, V_fine, V_fine))`` pair per
+    refinement. The unpooling matrix is the transposed pooling matrix of the coarsening
+    pyramid with rows renormalised, so each fine vertex averages the coarse vertices whose
+    neighbourhood held it.
+    """
+    adjacency = adjacency_from_edges(vertices, edges)
+    pyramid = coarsening_pyramid(adjacency)
+    fine_adjacency = [adjacency] + [level.adjacency for level in pyramid[:-1]]
+    levels = []
+    for level, fine in zip(reversed(pyramid), reversed(fine_adjacency), strict=True):
+        unpool = level.pooling.T.astype(np.float64)
+        unpool = unpool / unpool.sum(1, keepdims=True)
+        levels.append((unpool.astype(np.float32), hop_partitions(fine)))
+    return levels
+
+
+class ConditionalBatchNorm(nn.Module):
+    """Batch-norm without affine, then ``γ[label] · x + β[label]``; ``x (N, C, V, T)``."""
+
+    def __init__(self, channels: int, num_classes: int) -> None:
+        super().__init__()
+        self.norm = nn.BatchNorm2d(channels, affine=False)
+        self.gamma = nn.Embedding(num_classes, channels)
+        self.beta = nn.Embedding(num_classes, channels)
+        nn.init.normal_(self.gamma.weight, 1.0, 0.02)
+        nn.init.zeros_(self.beta.weight)
+
+    def forward(self, x: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        gamma = self.gamma(labels)[:, :, None, None]
+        return gamma * self.norm(x) + self.beta(labels)[:, :, None, None]
+
+
+class GraphConv(nn.Module):
+    """Graph convolution ``out[:, :, v] = Σ_k Σ_w A_k[v, w] · W_k x[:, :, w]``.
+
+    ``x (N, C_in, V, T) → (N, C_out, V, T)``; ``A_k`` are the level's hop partitions
+    ``(K, V, V)``; one 1×1 convolution holds all ``W_k``.
+    """
+
+    def __init__(self, n_in: int, n_out: int, partitions: np.ndarray) -> None:
+        super().__init__()
+        self.register_buffer("partitions", torch.from_numpy(partitions).float())
+        self.n_out = n_out
+        self.linear = nn.Conv2d(n_in, partitions.shape[0] * n_out, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        n, _, v, t = x.shape
+        y = self.linear(x).view(n, -1, self.n_out, v, t)  # (N, K, C_out, V, T)
+        return torch.einsum("kvw,nkcwt->ncvt", self.partitions.to(y.dtype), y)
+
+
+class _ConvNormAct(nn.Module):
+    """A temporal convolution (or graph convolution), conditional batch-norm, leaky ReLU."""
+
+    def __init__(self, conv: nn.Module, channels: int, num_classes: int) -> None:
+        super().__init__()
+        self.conv = conv
+        self.norm = ConditionalBatchNorm(channels, num_classes)
+
+    def forward(self, x: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        return F.leaky_relu(self.norm(self.conv(x), labels), SLOPE)
+
+
+def _temporal_conv(width: int, kernel: int) -> nn.Conv2d:
+    return nn.Conv2d(width, width, (1, kernel), padding=(0, kernel // 2))
+
+
+class UpsamplingBlock(nn.Module):
+    """One graph level finer: unpool ``(N, C_in, V_coarse, T) → (N, C_in, V_fine, T)``, graph
+    convolution to ``C_out``, temporal convolution; each followed by CBN and leaky ReLU."""
+
+    def __init__(
+        self, n_in: int, n_out: int, unpool: np.ndarray, partitions: np.ndarray, cfg: CSGNConfig
+    ) -> None:
+        super().__init__()
+        self.register_buffer("unpool", torch.from_numpy(unpool).float())
+        self.graph = _ConvNormAct(GraphConv(n_in, n_out, partitions), n_out, cfg.num_classes)
+        self.temporal = _ConvNormAct(_temporal_conv(n_out, cfg.kernel), n_out, cfg.num_classes)
+
+    def forward(self, x: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        x = torch.einsum("vw,ncwt->ncvt", self.unpool.to(x.dtype), x)
+        return self.temporal(self.graph(x, labels), labels)
+
+
+class CSGNGenerator(nn.Module):
+    """``forward(z, labels) -> (N, persons, T, vertices, channels)``.
+
+    Args (forward):
+        z: ``(N, T, latent_channels)`` GP latent sequence.
+        labels: ``(N,)`` int64 action indices.
+
+    Batch-norm uses batch statistics in training mode and running ones in eval mode; call it
+    in eval mode for output that depends on each sample's own ``z`` only.
+    """
+
+    noise_kind = "gp"
+
+    def __init__(self, cfg: CSGNConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        w = cfg.widths
+        self.embed = _ConvNormAct(nn.Conv2d(cfg.latent_channels, w[0], 1), w[0], cfg.num_classes)
+        self.top = _ConvNormAct(_temporal_conv(w[0], cfg.kernel), w[0], cfg.num_classes)
+        levels = upsampling_levels(cfg.vertices, cfg.edges)
+        self.blocks = nn.ModuleList(
+            UpsamplingBlock(w[i], w[i + 1], unpool, partitions, cfg)
+            for i, (unpool, partitions) in enumerate(levels)
+        )
+        self.head = nn.Conv2d(w[-1], cfg.persons * cfg.channels, 1)
+
+    def noise_shape(self, frames: int) -> tuple[int, ...]:
+        return (frames, self.cfg.latent_channels)
+
+    def forward(self, z: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        cfg = self.cfg
+        if z.dim() != 3 or z.shape[0] != labels.shape[0] or z.shape[2] != cfg.latent_channels:
+            raise ValueError(
+                f"CSGN latent must be (N, T, {cfg.latent_channels}) with N = {labels.shape[0]}, "
+                f"got {tuple(z.shape)}"
+            )
+        n, t = z.shape[:2]
+        h = self.top(self.embed(z.transpose(1, 2)[:, :, None], labels), labels)  # (N, W0, 1, T)
+        for block in self.blocks:
+            h = block(h, labels)
+        x = self.head(h).view(n, cfg.persons, cfg.channels, cfg.vertices, t)
+        return shape_motion_output(x.permute(0, 1, 4, 3, 2), cfg.representation)
