@@ -1,83 +1,94 @@
-"""``main.py prepare``: the command line of `core.data.prepare.prepare`."""
+"""``main.py prepare``: the command line of `core.data.prepare.prepare`.
+
+The flags come from the registered data sources (`core.data.sources`): ``--dataset`` lists
+them, and each source's declared options become flags, grouped by the sources that take
+them. An option that several sources declare is one flag; its help names each source's
+meaning where they differ.
+"""
 
 from __future__ import annotations
 
 import argparse
 
-from core.data.prepare import DATASETS, prepare
+from core.data.prepare import preparable_sources, prepare
+from core.data.sources import DataSource, Option
+
+
+def _per_source(texts: dict[str, str | None]) -> str | None:
+    """One help text: shared, or ``"a: ...; b: ..."`` where the sources differ."""
+    given = {name: text for name, text in texts.items() if text}
+    if not given:
+        return None
+    if len(set(given.values())) == 1 and len(given) == len(texts):
+        return next(iter(given.values()))
+    return "; ".join(f"{name}: {text}" for name, text in given.items())
+
+
+def _shared_options(sources: dict[str, DataSource]) -> dict[str, list[tuple[str, Option]]]:
+    """Option name → the (source, declaration) pairs, checking that declarations agree."""
+    options: dict[str, list[tuple[str, Option]]] = {}
+    for name, source in sources.items():
+        for option in source.options:
+            declared = options.setdefault(option.name, [])
+            if declared:
+                first_source, first = declared[0]
+                same = (option.type, option.default, option.choices, option.metavar)
+                if same != (first.type, first.default, first.choices, first.metavar):
+                    raise ValueError(
+                        f"data sources {first_source!r} and {name!r} declare option "
+                        f"{option.name!r} differently (type, default, choices or metavar)"
+                    )
+            declared.append((name, option))
+    return options
+
+
+def _add_option(group, option: Option, help_text: str | None) -> None:
+    if option.type is bool:
+        group.add_argument(option.flag, dest=option.name, action="store_true", help=help_text)
+        return
+    group.add_argument(
+        option.flag,
+        dest=option.name,
+        type=option.type,
+        default=option.default,
+        choices=option.choices,
+        metavar=option.metavar,
+        help=help_text,
+    )
 
 
 def add_prepare_subcommand(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    sources = preparable_sources()
     p = sub.add_parser(
         "prepare",
         help="convert a dataset release once into a training cache",
         description="Convert a dataset release into a cache folder (one .npz per split + "
         "manifest.json); see docs/datasets.md for the layouts read.",
     )
-    p.add_argument("--dataset", required=True, choices=DATASETS)
+    p.add_argument("--dataset", required=True, choices=tuple(sources),
+                   help="; ".join(f"{n}: {s.description}" for n, s in sources.items()))  # fmt: skip
     p.add_argument("--source", required=True,
                    help="release folder (humanact12: the .pkl file itself)")  # fmt: skip
     p.add_argument("--out", required=True, help="cache folder to create or replace")
     p.add_argument("--persons", type=int, default=None,
-                   help="ntu120: 1 or 2 (subset 1p / 2p); gta: 2..5 (required)")  # fmt: skip
+                   help=_per_source({n: s.persons_help for n, s in sources.items()}))  # fmt: skip
     p.add_argument("--split", default=None,
-                   help="ntu120: xsub (default), xset, xview, none; babel: comma-separated "
-                   "label files (default train,val)")  # fmt: skip
+                   help=_per_source({n: s.split_help for n, s in sources.items()}))  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    g = p.add_argument_group("ntu120")
-    g.add_argument("--subset", choices=("1p", "2p", "ntu13", "all"), default=None)
-    g.add_argument("--missing", default=None, metavar="FILE",
-                   help="missing-skeleton list (default: NTU_RGBD120_samples_with_missing_"
-                   "skeletons.txt in the source folder, if present)")  # fmt: skip
-    g.add_argument("--smooth-sigma", type=float, default=3.0,
-                   help="Gaussian smoothing along time in frames (0: none; default 3)")  # fmt: skip
-    g = p.add_argument_group("babel")
-    g.add_argument("--amass", default=None, metavar="DIR", help="AMASS root (default: --source)")
-    g.add_argument("--categories", default=None, metavar="FILE",
-                   help="category list (one a line, or a JSON list); default: the --top-k most "
-                   "frequent categories")  # fmt: skip
-    g.add_argument("--top-k", type=int, default=120)
-    g.add_argument("--multi-label", choices=("first", "all"), default="first")
-    g.add_argument("--min-frames", type=int, default=1)
-    g = p.add_argument_group("babel, bvh, humanact12")
-    g.add_argument("--fps", type=float, default=None,
-                   help="babel, bvh: resample to this rate (babel default 30); humanact12: the "
-                   "rate recorded in the cache (default 20, ntu13 layout 30)")  # fmt: skip
-    g = p.add_argument_group("humanact12, gta")
-    g.add_argument("--trust-pickle", action="store_true",
-                   help="allow reading pickles (restricted unpickler: numpy arrays and plain "
-                   "containers only)")  # fmt: skip
-    g.add_argument("--layout", choices=("humanact12", "ntu13"), default="humanact12")
-    g.add_argument("--up-axis", choices=("auto", "y", "-y", "z", "-z"), default="auto")
-    g.add_argument("--rest-joints", default=None, metavar="JSON",
-                   help="SMPL rest skeleton (default resources/smpl_rest_joints.json)")  # fmt: skip
-    g = p.add_argument_group("bvh")
-    g.add_argument("--labels", default="filename",
-                   help="filename (Bandai pattern), sidecar, a .csv index, or a regex with "
-                   "(?P<action>...)")  # fmt: skip
-    g.add_argument("--unit-scale", type=float, default=None)
-    g.add_argument("--test-pattern", default=None, metavar="REGEX",
-                   help="files whose name matches go to the 'test' split (for example "
-                   "'_(happy|old|tired)_' holds out three Bandai styles)")  # fmt: skip
-    g.add_argument("--min-clips", type=int, default=1, metavar="N",
-                   help="skip actions with fewer than N files")  # fmt: skip
-    g.add_argument("--to-ntu25", action="store_true",
-                   help="map the rig onto NTU-25 by joint names (to mix with NTU-shaped data)")  # fmt: skip
+    groups: dict[tuple[str, ...], argparse._ArgumentGroup] = {}
+    for declared in _shared_options(sources).values():
+        owners = tuple(name for name, _ in declared)
+        if owners not in groups:
+            groups[owners] = p.add_argument_group(", ".join(owners))
+        help_text = _per_source({name: option.help for name, option in declared})
+        _add_option(groups[owners], declared[0][1], help_text)
     p.set_defaults(func=cmd_prepare)
     return p
 
 
-_OPTIONS = {
-    "ntu120": ("subset", "missing", "smooth_sigma"),
-    "babel": ("amass", "categories", "top_k", "multi_label", "min_frames", "fps", "rest_joints"),
-    "humanact12": ("trust_pickle", "layout", "rest_joints", "up_axis", "fps"),
-    "gta": ("trust_pickle", "up_axis"),
-    "bvh": ("labels", "fps", "unit_scale", "test_pattern", "min_clips", "to_ntu25"),
-}
-
-
 def cmd_prepare(args: argparse.Namespace) -> int:
-    options = {k: getattr(args, k) for k in _OPTIONS[args.dataset]}
+    source = preparable_sources()[args.dataset]
+    options = {o.name: getattr(args, o.name) for o in source.options}
     result = prepare(args.dataset, args.source, args.out, args.persons, args.split,
                      progress=not args.no_progress, **options)  # fmt: skip
     m = result.manifest

@@ -15,8 +15,19 @@ from dataclasses import dataclass
 
 import torch
 
-from core.rotations import rot6d_to_matrix
+from core.geometry import forward_kinematics, rot6d_to_matrix
 from core.skeleton import Skeleton
+
+__all__ = [
+    "LIMB_EPS",
+    "LimbRepresentation",
+    "bone_lengths",
+    "forward_kinematics",  # lives in core.geometry; kept here for the callers of this module
+    "joints_to_limbs",
+    "limbs_to_joints",
+    "rest_offsets_from_joints",
+    "rot6d_translation_to_joints",
+]
 
 LIMB_EPS = 1e-4
 
@@ -96,33 +107,6 @@ def rest_offsets_from_joints(rest_joints, skeleton: Skeleton) -> torch.Tensor:
     rest_joints = _tensor(rest_joints)
     parents = torch.tensor([max(p, 0) for p in skeleton.parents])
     return rest_joints - rest_joints[parents]
-
-
-def forward_kinematics(
-    local_rotations: torch.Tensor,
-    rest_offsets: torch.Tensor,
-    root_translation: torch.Tensor,
-    skeleton: Skeleton,
-) -> torch.Tensor:
-    """Joint positions from local rotations.
-
-    Args:
-        local_rotations: ``(..., J, 3, 3)`` rotation of each joint relative to its parent.
-        rest_offsets: ``(J, 3)`` offset of each joint from its parent in the rest pose.
-        root_translation: ``(..., 3)`` world position of the root joint.
-    Returns:
-        ``(..., J, 3)``.
-    """
-    rest_offsets = rest_offsets.to(local_rotations.dtype)
-    world_rot: list[torch.Tensor | None] = [None] * skeleton.num_joints
-    world_pos: list[torch.Tensor | None] = [None] * skeleton.num_joints
-    world_rot[0] = local_rotations[..., 0, :, :]
-    world_pos[0] = root_translation
-    for j in skeleton.topological_order[1:]:
-        p = skeleton.parents[j]
-        world_rot[j] = world_rot[p] @ local_rotations[..., j, :, :]
-        world_pos[j] = world_pos[p] + (world_rot[p] @ rest_offsets[j][:, None])[..., 0]
-    return torch.stack(world_pos, dim=-2)
 
 
 def rot6d_translation_to_joints(

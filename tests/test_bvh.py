@@ -18,7 +18,6 @@ from core.data.bvh import (
     BVHError,
     CSVLabels,
     bvh_positions,
-    euler_to_matrix,
     infer_unit_scale,
     label_from_filename,
     label_from_sidecar,
@@ -26,12 +25,12 @@ from core.data.bvh import (
     load_bvh,
     load_bvh_folder,
     load_bvh_take,
-    matrix_to_euler,
     parse_bvh_text,
     read_bvh,
 )
 from core.data.synthetic import synthesize
 from core.export.bvh import bvh_paths, bvh_text, save_bvh
+from core.geometry import euler_to_matrix, matrix_to_euler
 from core.motion import Motion
 from core.skeleton import NTU25, Skeleton
 

@@ -18,7 +18,6 @@ import torch
 
 from cli.prepare import add_prepare_subcommand
 from core.data.amass import (
-    UP_AXIS_TO_Y_UP,
     BabelSegment,
     SMPLSequence,
     amass_features,
@@ -33,12 +32,11 @@ from core.data.amass import (
 from core.data.cache import (
     MANIFEST,
     CacheError,
-    load_cache,
     load_cache_motions,
     read_manifest,
     recover_interrupted_swap,
 )
-from core.data.dataset import load_dataset
+from core.data.dataset import load_cache, load_dataset
 from core.data.gta import GTA22, GTA_RELEASE_ORDER, gta_motion, read_gta_sample
 from core.data.humanact12 import (
     HUMANACT12_CLASSES,
@@ -62,8 +60,8 @@ from core.data.ntu import (
 )
 from core.data.prepare import PrepareError, prepare
 from core.data.windows import WindowSampler
+from core.geometry import UP_AXIS_TO_Y_UP, axis_angle_to_matrix, rot6d_to_matrix
 from core.representations import joints_to_limbs
-from core.rotations import axis_angle_to_matrix, rot6d_to_matrix
 from core.skeleton import NTU25, SMPL24, adjacency_from_edges, coarsening_pyramid
 
 # --- NTU fixtures ------------------------------------------------------------------------------
@@ -699,3 +697,64 @@ def test_a_bvh_cache_trains_and_samples_on_its_rig(tmp_path):
     dataset, motion = _train_and_sample(tmp_path / "c", 1, tmp_path / "run")
     assert motion.skeleton.joint_names == dataset.skeleton.joint_names
     assert motion.joints.shape == (1, 16, 21, 3) and motion.action == "bow"
+
+
+# --- the registry of data sources ------------------------------------------------------------
+
+
+def test_every_reader_registers_its_source_in_its_own_module() -> None:
+    from core.data.sources import registered_sources
+
+    sources = registered_sources()
+    owners = {
+        "ntu120": "core.data.ntu",
+        "babel": "core.data.amass",
+        "humanact12": "core.data.humanact12",
+        "gta": "core.data.gta",
+        "bvh": "core.data.bvh.source",
+        "synthetic": "core.data.synthetic",
+    }
+    assert set(sources) == set(owners)
+    for name, module in owners.items():
+        source = sources[name]
+        function = source.adapter or source.loader
+        assert function.__module__ == module, name
+        assert source.description
+    assert sources["synthetic"].adapter is None and sources["synthetic"].loader is not None
+    assert all(sources[n].adapter is not None for n in owners if n != "synthetic")
+
+
+def test_unknown_source_names_list_the_registered_ones(tmp_path) -> None:
+    from core.data.sources import UnknownSourceError, get_source
+
+    with pytest.raises(UnknownSourceError, match="unknown data source 'nope'.*ntu120.*synthetic"):
+        get_source("nope")
+    with pytest.raises(PrepareError, match="unknown dataset 'nope'; expected one of ntu120, babel"):
+        prepare("nope", tmp_path, tmp_path / "out", progress=False)
+    with pytest.raises(ValueError, match="'bvh' is read from a prepared cache.*synthetic"):
+        load_dataset("bvh", 1)
+
+
+def test_prepare_flags_come_from_the_declared_options() -> None:
+    import argparse
+
+    from cli.prepare import add_prepare_subcommand
+    from core.data.prepare import preparable_sources
+
+    root = argparse.ArgumentParser()
+    parser = add_prepare_subcommand(root.add_subparsers())
+    flags = {a.dest: a for a in parser._actions}
+    groups = {g.title: [a.dest for a in g._group_actions] for g in parser._action_groups}
+    for name, source in preparable_sources().items():
+        for option in source.options:
+            action = flags[option.name]
+            assert option.flag in action.option_strings
+            assert action.default == (False if option.type is bool else option.default)
+            assert any(name in title.split(", ") and option.name in dests
+                       for title, dests in groups.items() if title)  # fmt: skip
+    assert flags["dataset"].choices == ("ntu120", "babel", "humanact12", "gta", "bvh")
+    assert "babel: resample to this rate" in flags["fps"].help
+    assert "bvh: resample to this rate" in flags["fps"].help
+    args = root.parse_args(["prepare", "--dataset", "bvh", "--source", "s", "--out", "o",
+                            "--min-clips", "3", "--to-ntu25", "--fps", "24"])  # fmt: skip
+    assert (args.min_clips, args.to_ntu25, args.fps, args.labels) == (3, True, 24.0, "filename")

@@ -10,7 +10,7 @@ from test_bvh import BANDAI, CMU, require
 
 from cli.convert import add_convert_subcommand
 from core.data.bvh import load_bvh, load_bvh_take
-from core.data.cache import load_cache
+from core.data.dataset import load_cache
 from core.data.ntu_mapping import MappingError, map_motion_to_ntu25, ntu25_mapping, split_name
 from core.data.prepare import prepare
 from core.motion import Motion

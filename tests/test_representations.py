@@ -1,19 +1,19 @@
 import numpy as np
 import torch
 
+from core.geometry import (
+    axis_angle_to_matrix,
+    forward_kinematics,
+    matrix_to_axis_angle,
+    matrix_to_rot6d,
+    rot6d_to_matrix,
+)
 from core.motion import Motion
 from core.representations import (
-    forward_kinematics,
     joints_to_limbs,
     limbs_to_joints,
     rest_offsets_from_joints,
     rot6d_translation_to_joints,
-)
-from core.rotations import (
-    axis_angle_to_matrix,
-    matrix_to_axis_angle,
-    matrix_to_rot6d,
-    rot6d_to_matrix,
 )
 from core.skeleton import NTU25, SMPL24
 

@@ -293,3 +293,26 @@ def test_synthetic_clip_is_the_data_sets_clip_at_that_place():
         synthetic_clip("walk", 2, 0)
     with pytest.raises(ValueError, match="non-negative integer"):
         synthetic_clip("hug", 2, -1)
+
+
+# Values of clips made by the single-module synthetic.py before it became a package (checked
+# bit for bit then); they change only if the choreography does.
+PINNED_CLIPS = [
+    # (action, persons, index), shape, sum of |joints|, person 0's hand at the last frame
+    (("walk", 1, 0), (1, 111, 25, 3), 8788.665900147404, (-1.201911, 0.855963, 1.396708)),
+    (("sit_down", 1, 5), (1, 87, 25, 3), 3494.9602783183, (-0.605264, 0.435503, 0.031396)),
+    (("hug", 2, 3), (2, 109, 25, 3), 9308.273604620572, (-0.054003, 1.288692, 0.548223)),
+    (("kick_partner", 2, 0), (2, 83, 25, 3), 9709.000461089818, (-0.799439, 0.845583, 0.592691)),
+    (("brawl", 4, 1), (4, 116, 25, 3), 29747.044932583914, (-0.944529, 1.385392, 1.014851)),
+    (("gather", 5, 2), (5, 102, 25, 3), 36481.950977883804, (-1.532237, 0.695763, -0.767572)),
+]
+
+
+@pytest.mark.parametrize(("key", "shape", "total", "hand"), PINNED_CLIPS)
+def test_pinned_clips_do_not_change(key, shape, total, hand) -> None:
+    from core.data.synthetic import synthetic_clip
+
+    joints = synthetic_clip(*key).joints.astype(np.float64)
+    assert joints.shape == shape
+    np.testing.assert_allclose(np.abs(joints).sum(), total, rtol=1e-7)
+    np.testing.assert_allclose(joints[-1, shape[1] // 2, NTU25.index("HandRight")], hand, atol=2e-6)

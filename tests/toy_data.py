@@ -5,10 +5,9 @@ from __future__ import annotations
 import torch
 
 from core.data.dataset import MotionDataset
+from core.geometry import axis_angle_to_matrix, forward_kinematics
 from core.models.generator import GeneratorConfig
 from core.motion import Motion
-from core.representations import forward_kinematics
-from core.rotations import axis_angle_to_matrix
 from core.skeleton import NTU25
 
 

@@ -39,14 +39,31 @@ import json
 import math
 import os
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from core.representations import forward_kinematics, rest_offsets_from_joints
-from core.rotations import axis_angle_to_matrix, matrix_to_rot6d
+from core.data.cache import Clip
+from core.data.sources import (
+    Adapter,
+    DataSource,
+    Option,
+    PrepareError,
+    Skipped,
+    register,
+    rot6d_extra,
+)
+from core.geometry import (
+    UP_AXIS_TO_Y_UP,
+    axis_angle_to_matrix,
+    forward_kinematics,
+    matrix_to_rot6d,
+    resample_rotations,
+)
+from core.representations import rest_offsets_from_joints
 from core.skeleton import SMPL24
 
 TARGET_FPS = 30.0
@@ -63,35 +80,6 @@ class AMASSError(ValueError):
 
 class BABELError(ValueError):
     """A BABEL label file does not follow the released layout."""
-
-
-# --- coordinate frames -----------------------------------------------------------------------
-
-# Proper rotations that take the named up axis to +Y.
-UP_AXIS_TO_Y_UP = {
-    "y": np.eye(3),
-    "-y": np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]]),  # 180° about X
-    "z": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),  # (x, y, z) → (x, z, -y)
-    "-z": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),  # (x, y, z) → (x, -z, y)
-}
-
-
-def up_axis_rotation(up_axis: str) -> np.ndarray:
-    try:
-        return UP_AXIS_TO_Y_UP[up_axis]
-    except KeyError:
-        raise ValueError(
-            f"up axis must be one of {', '.join(UP_AXIS_TO_Y_UP)}, got {up_axis!r}"
-        ) from None
-
-
-def detect_up_axis(up_vectors: np.ndarray) -> str:
-    """The axis (``y``, ``-y``, ``z``, ``-z``) along which ``(n, 3)`` body-up vectors (e.g.
-    head − pelvis) point on average."""
-    mean = np.asarray(up_vectors, dtype=np.float64).reshape(-1, 3).mean(0)
-    axis = 1 if abs(mean[1]) >= abs(mean[2]) else 2
-    name = "y" if axis == 1 else "z"
-    return name if mean[axis] >= 0 else f"-{name}"
 
 
 # --- rest skeleton and forward kinematics ----------------------------------------------------
@@ -229,57 +217,14 @@ def read_amass_npz(path: str | os.PathLike) -> SMPLSequence:
     return SMPLSequence(truncate_to_smpl(poses), trans, fps, str(path))
 
 
-def _quaternions(aa: np.ndarray) -> np.ndarray:
-    """``(..., 3)`` axis-angle → ``(..., 4)`` unit quaternions (w, x, y, z)."""
-    angle = np.linalg.norm(aa, axis=-1, keepdims=True)
-    half = angle / 2
-    scale = np.where(angle > 1e-12, np.sin(half) / np.maximum(angle, 1e-12), 0.5)
-    return np.concatenate([np.cos(half), aa * scale], axis=-1)
-
-
-def _axis_angle(q: np.ndarray) -> np.ndarray:
-    q = np.where(q[..., :1] < 0, -q, q)
-    sin_half = np.linalg.norm(q[..., 1:], axis=-1, keepdims=True)
-    angle = 2 * np.arctan2(sin_half, q[..., :1])
-    scale = np.where(sin_half > 1e-12, angle / np.maximum(sin_half, 1e-12), 2.0)
-    return q[..., 1:] * scale
-
-
-def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Spherical interpolation of unit quaternions ``(..., 4)``, weights ``(...)`` in [0, 1]
-    (the shorter arc)."""
-    dot = (q0 * q1).sum(-1, keepdims=True)
-    q1 = np.where(dot < 0, -q1, q1)
-    dot = np.abs(dot).clip(0, 1)
-    w = w[..., None]
-    theta = np.arccos(dot)
-    sin = np.sin(theta)
-    near = sin < 1e-6
-    safe = np.where(near, 1.0, sin)
-    a = np.where(near, 1 - w, np.sin((1 - w) * theta) / safe)
-    b = np.where(near, w, np.sin(w * theta) / safe)
-    q = a * q0 + b * q1
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
 def resample_smpl(sequence: SMPLSequence, fps: float = TARGET_FPS) -> SMPLSequence:
-    """Slerp joint rotations / interpolate translation onto the ``k / fps`` time grid."""
+    """Slerp joint rotations / interpolate translation onto the ``k / fps`` time grid
+    (`core.geometry.resample_rotations`)."""
     frames = sequence.num_frames
-    if abs(sequence.fps - fps) <= 1e-9 * fps or frames <= 1:
-        return SMPLSequence(sequence.poses.copy(), sequence.trans.copy(), fps, sequence.source)
-    count = int(math.floor((frames - 1) * fps / sequence.fps + 1e-9)) + 1
-    src = np.arange(count) * (sequence.fps / fps)
-    i0 = np.clip(np.floor(src + 1e-9).astype(np.int64), 0, frames - 1)
-    i1 = np.minimum(i0 + 1, frames - 1)
-    w = np.clip(src - i0, 0.0, 1.0)
-    w = np.where(w < 1e-9, 0.0, w)
-    q = _quaternions(sequence.poses.reshape(frames, 24, 3))
-    qi = slerp(q[i0], q[i1], np.repeat(w[:, None], 24, axis=1))
-    poses = _axis_angle(qi).reshape(count, SMPL_POSE_VALUES)
-    exact = w == 0.0  # keep exact source frames bit for bit
-    poses[exact] = sequence.poses[i0[exact]]
-    trans = sequence.trans[i0] + (sequence.trans[i1] - sequence.trans[i0]) * w[:, None]
-    return SMPLSequence(poses, trans, fps, sequence.source)
+    poses, trans = resample_rotations(
+        sequence.poses.reshape(frames, 24, 3), sequence.trans, sequence.fps, fps
+    )
+    return SMPLSequence(poses.reshape(-1, SMPL_POSE_VALUES), trans, fps, sequence.source)
 
 
 def amass_features(
@@ -432,3 +377,128 @@ def resolve_feat_path(feat_p: str, amass_root: str | os.PathLike) -> Path:
         if candidate.is_file():
             return candidate
     raise AMASSError(f"{feat_p}: AMASS file not found under {root}")
+
+
+# --- the babel data source ----------------------------------------------------------------
+
+
+def babel_adapter(source: Path, persons: int | None, split: str | None, *, amass: str | None = None,
+                  categories: str | None = None, top_k: int = 120, fps: float | None = None,
+                  rest_joints: str | None = None, multi_label: str = "first", min_frames: int = 1,
+                  **_) -> Adapter:  # fmt: skip
+    if persons not in (None, 1):
+        raise PrepareError("babel: one person per clip; --persons must be 1")
+    if multi_label not in ("first", "all"):
+        raise PrepareError("babel: --multi-label must be 'first' or 'all'")
+    fps = fps or TARGET_FPS
+    splits = (
+        split.split(",")
+        if split
+        else [s for s in ("train", "val") if (source / f"{s}.json").is_file()]
+    )
+    if not splits:
+        raise PrepareError(f"{source}: no BABEL train.json / val.json; name the files with --split")
+    label_files = [source / f"{s}.json" for s in splits]
+    for f in label_files:
+        if not f.is_file():
+            raise PrepareError(f"{f}: BABEL label file not found")
+    per_split = {s: read_babel_json(f) for s, f in zip(splits, label_files, strict=True)}
+    if categories:
+        class_names = read_category_file(categories)
+        how = f"from {categories}"
+    else:
+        ranking = per_split.get("train") or [q for seqs in per_split.values() for q in seqs]
+        class_names = top_categories(ranking, top_k)
+        how = f"the {top_k} most frequent in {'train' if 'train' in per_split else 'all'} segments"
+    wanted = set(class_names)
+    rest = load_rest_joints(rest_joints)
+    amass_root = Path(amass) if amass else source
+    work = [(s, q) for s in splits for q in per_split[s]]
+    used_files: list[Path] = []
+
+    def run(tick) -> Iterator[Clip | Skipped]:
+        for split_name, seq in work:
+            tick(1)
+            segments = []
+            for i, seg in enumerate(seq.segments):
+                cats = [c for c in seg.categories if c in wanted]
+                for c in cats if multi_label == "all" else cats[:1]:
+                    segments.append((i, seg, c))
+            if not segments:
+                continue
+            try:
+                path = resolve_feat_path(seq.feat_p, amass_root)
+                used_files.append(path)
+                smpl = resample_smpl(read_amass_npz(path), fps)
+            except (ValueError, OSError) as exc:
+                yield Skipped(f"{seq.source}#{seq.babel_sid}", str(exc))
+                continue
+            for i, seg, cat in segments:
+                start, stop = segment_frames(seg, fps, smpl.num_frames)
+                if stop - start < max(1, min_frames):
+                    yield Skipped(f"{seq.source}#{seq.babel_sid}/{i}",
+                                  f"segment {seg.start_t:g}-{seg.end_t:g} s has {stop - start} "
+                                  f"frames at {fps:g} fps (< {max(1, min_frames)})")  # fmt: skip
+                    continue
+                part = type(smpl)(smpl.poses[start:stop], smpl.trans[start:stop], fps, smpl.source)
+                rep, joints, origin = amass_features(part, rest)
+                yield Clip(
+                    name=f"{seq.babel_sid}/{i}/{cat}", split=split_name, label=cat,
+                    data=rep[None], joints=joints[None],
+                    bone_lengths=bone_lengths_of(joints[None]), origin=origin,
+                )  # fmt: skip
+
+    return Adapter(
+        dataset="babel", name=f"babel-{len(class_names)}", skeleton=SMPL24,
+        representation="rot6d", persons=1, fps=fps, total=len(work), unit="seq", run=run,
+        source_files=lambda: label_files + sorted(set(used_files))
+        + ([Path(categories)] if categories else []),
+        class_names=class_names,
+        options={"splits": splits, "categories": how, "multi_label": multi_label,
+                 "min_frames": min_frames, "amass_root": str(amass_root),
+                 "rotation_resampling": "slerp"},
+        extra=rot6d_extra(rest),
+    )  # fmt: skip
+
+
+REST_JOINTS_OPTION = Option(
+    "rest_joints", metavar="JSON",
+    help="SMPL rest skeleton (default resources/smpl_rest_joints.json)",
+)  # fmt: skip
+
+register(
+    DataSource(
+        name="babel",
+        description="AMASS .npz motions with BABEL action labels (SMPL, 6D + translation)",
+        options=(
+            Option("amass", metavar="DIR", help="AMASS root (default: --source)"),
+            Option(
+                "categories",
+                metavar="FILE",
+                help="category list (one a line, or a JSON list); default: the --top-k most "
+                "frequent categories",
+            ),  # fmt: skip
+            Option(
+                "top_k",
+                int,
+                120,
+                help="without --categories: keep the K most frequent categories (default 120)",
+            ),  # fmt: skip
+            Option(
+                "multi_label",
+                default="first",
+                choices=("first", "all"),
+                help="a segment with several kept categories gives one clip for the first "
+                "(default) or one per category",
+            ),  # fmt: skip
+            Option(
+                "min_frames", int, 1, help="skip segments with fewer frames (default 1)"
+            ),  # fmt: skip
+            Option("fps", float, help="resample to this rate (default 30)"),
+            REST_JOINTS_OPTION,
+        ),
+        adapter=babel_adapter,
+        persons_help="1",
+        split_help="comma-separated label files (default train,val)",
+    )
+)

@@ -19,7 +19,9 @@ the root translation in the extra vertex). Nothing in a cache is pickled.
 
 `CacheWriter` streams clips into a temporary folder beside the target and moves it into
 place only when everything is written: an interrupted or failed prepare leaves the
-previous cache as it was. `load_cache` reads a split back as a `MotionDataset`.
+previous cache as it was. `read_split_arrays` reads a split back as arrays and
+`load_cache_motions` as `Motion` clips; `core.data.dataset.load_cache` builds the training
+`MotionDataset` from them (this module does not know that type, so imports point one way).
 """
 
 from __future__ import annotations
@@ -34,9 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from core.data.dataset import MotionDataset
 from core.motion import Motion
 from core.skeleton import BUILTIN_SKELETONS, Skeleton
 
@@ -345,7 +345,8 @@ def read_manifest(folder: str | os.PathLike) -> dict:
     return manifest
 
 
-def _pick_split(folder: Path, manifest: dict, split: str | None) -> str:
+def pick_split(folder: Path, manifest: dict, split: str | None) -> str:
+    """The split to read: ``split``, or ``"train"``, or the only split."""
     splits = manifest.get("splits", {})
     if split is None:
         if "train" in splits:
@@ -358,13 +359,15 @@ def _pick_split(folder: Path, manifest: dict, split: str | None) -> str:
     return split
 
 
-def _skeleton(manifest: dict) -> Skeleton:
+def manifest_skeleton(manifest: dict) -> Skeleton:
+    """The manifest's skeleton (the built-in object where it is one)."""
     skeleton = Skeleton.from_dict(manifest["skeleton"])
     builtin = BUILTIN_SKELETONS.get(skeleton.name)
     return builtin if builtin == skeleton else skeleton
 
 
-def _split_arrays(folder: Path, manifest: dict, split: str, keys: tuple[str, ...]) -> dict:
+def read_split_arrays(folder: Path, manifest: dict, split: str, keys: tuple[str, ...]) -> dict:
+    """The named arrays of one split file (see the layout above)."""
     path = folder / manifest["splits"][split]["file"]
     try:
         with np.load(path, allow_pickle=False) as npz:
@@ -373,50 +376,13 @@ def _split_arrays(folder: Path, manifest: dict, split: str, keys: tuple[str, ...
         raise CacheError(f"{path}: unreadable split file ({exc})") from None
 
 
-def load_cache(folder: str | os.PathLike, split: str | None = None) -> MotionDataset:
-    """One split of a prepared cache as a `MotionDataset` (``split=None``: ``"train"``, or
-    the only split). Clips are views into one tensor per split."""
-    folder = Path(folder)
-    manifest = read_manifest(folder)
-    split = _pick_split(folder, manifest, split)
-    arrays = _split_arrays(folder, manifest, split,
-                           ("data", "offsets", "labels", "bone_lengths", "origins", "names"))  # fmt: skip
-    data = torch.from_numpy(arrays["data"]).permute(1, 0, 2, 3)  # (P, frames, V, C)
-    offsets = arrays["offsets"].tolist()
-    clips = [data[:, a:b] for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
-    bone_lengths = torch.from_numpy(arrays["bone_lengths"])
-    skeleton = _skeleton(manifest)
-    metadata = {
-        "source": "cache",
-        "cache": str(folder),
-        "split": split,
-        "dataset": manifest["dataset"],
-        "names": arrays["names"].tolist(),
-        "origins": torch.from_numpy(arrays["origins"]),
-        "clip_bone_lengths": bone_lengths,
-        **manifest.get("extra", {}),
-    }
-    return MotionDataset(
-        name=f"{manifest['name']}:{split}",
-        skeleton=skeleton,
-        class_names=tuple(manifest["classes"]),
-        persons=int(manifest["persons"]),
-        fps=float(manifest["fps"]),
-        clips=clips,
-        labels=torch.from_numpy(arrays["labels"]),
-        bone_lengths=bone_lengths.reshape(-1, bone_lengths.shape[-1]).mean(0).float(),
-        representation=manifest["representation"],
-        metadata=metadata,
-    )
-
-
 def load_cache_motions(folder: str | os.PathLike, split: str | None = None) -> list[Motion]:
     """The joint positions of one split, one `Motion` per clip (for viewing and metrics)."""
     folder = Path(folder)
     manifest = read_manifest(folder)
-    split = _pick_split(folder, manifest, split)
-    arrays = _split_arrays(folder, manifest, split, ("joints", "offsets", "labels", "names"))
-    skeleton = _skeleton(manifest)
+    split = pick_split(folder, manifest, split)
+    arrays = read_split_arrays(folder, manifest, split, ("joints", "offsets", "labels", "names"))
+    skeleton = manifest_skeleton(manifest)
     classes = manifest["classes"]
     offsets = arrays["offsets"].tolist()
     return [

@@ -1,11 +1,27 @@
-"""`MotionDataset`: labelled clips in a model representation, ready for window sampling."""
+"""`MotionDataset`: labelled clips in a model representation, ready for window sampling.
+
+Also how to get one: `load_dataset` resolves a ``--data`` argument (a registered source that
+loads directly, such as ``synthetic``, or a cache folder from ``main.py prepare``),
+`load_cache` reads one split of a cache, `synthetic_dataset` builds the synthetic data set.
+"""
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import torch
 
+from core.data.cache import (
+    manifest_skeleton,
+    pick_split,
+    read_manifest,
+    read_split_arrays,
+    resolve_cache_spec,
+)
+from core.data.sources import SourceClips, get_source, registered_sources
+from core.data.synthetic import CLIPS_PER_ACTION as SYNTHETIC_CLIPS_PER_ACTION
 from core.motion import Motion
 from core.representations import joints_to_limbs
 from core.skeleton import Skeleton
@@ -94,16 +110,61 @@ class MotionDataset:
         )
 
 
+def from_source_clips(clips: SourceClips) -> MotionDataset:
+    """A loader's `SourceClips` as a `MotionDataset` (limb vectors)."""
+    return MotionDataset.from_motions(
+        clips.name, clips.motions, clips.labels, clips.class_names, metadata=clips.metadata
+    )
+
+
+def load_cache(folder: str | os.PathLike, split: str | None = None) -> MotionDataset:
+    """One split of a prepared cache as a `MotionDataset` (``split=None``: ``"train"``, or
+    the only split). Clips are views into one tensor per split."""
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    split = pick_split(folder, manifest, split)
+    arrays = read_split_arrays(folder, manifest, split,
+                           ("data", "offsets", "labels", "bone_lengths", "origins", "names"))  # fmt: skip
+    data = torch.from_numpy(arrays["data"]).permute(1, 0, 2, 3)  # (P, frames, V, C)
+    offsets = arrays["offsets"].tolist()
+    clips = [data[:, a:b] for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
+    bone_lengths = torch.from_numpy(arrays["bone_lengths"])
+    skeleton = manifest_skeleton(manifest)
+    metadata = {
+        "source": "cache",
+        "cache": str(folder),
+        "split": split,
+        "dataset": manifest["dataset"],
+        "names": arrays["names"].tolist(),
+        "origins": torch.from_numpy(arrays["origins"]),
+        "clip_bone_lengths": bone_lengths,
+        **manifest.get("extra", {}),
+    }
+    return MotionDataset(
+        name=f"{manifest['name']}:{split}",
+        skeleton=skeleton,
+        class_names=tuple(manifest["classes"]),
+        persons=int(manifest["persons"]),
+        fps=float(manifest["fps"]),
+        clips=clips,
+        labels=torch.from_numpy(arrays["labels"]),
+        bone_lengths=bone_lengths.reshape(-1, bone_lengths.shape[-1]).mean(0).float(),
+        representation=manifest["representation"],
+        metadata=metadata,
+    )
+
+
 def load_dataset(spec: str, persons: int, seed: int = 0) -> MotionDataset:
     """Resolve a ``--data`` argument.
 
-    ``"synthetic"`` builds the embedded procedural dataset; ``DIR`` or ``DIR:SPLIT`` names a
-    cache folder written by ``main.py prepare`` (``DIR`` alone: its ``train`` split).
+    The name of a registered source with a loader (``"synthetic"``) builds that data set;
+    ``DIR`` or ``DIR:SPLIT`` names a cache folder written by ``main.py prepare`` (``DIR``
+    alone: its ``train`` split).
     """
-    if spec == "synthetic":
-        return synthetic_dataset(persons=persons, seed=seed)
-    from core.data.cache import load_cache, resolve_cache_spec
-
+    sources = registered_sources()
+    source = sources.get(spec)
+    if source is not None and source.loader is not None:
+        return from_source_clips(source.loader(persons=persons, seed=seed))
     cache = resolve_cache_spec(spec)
     if cache is not None:
         dataset = load_cache(*cache)
@@ -113,26 +174,23 @@ def load_dataset(spec: str, persons: int, seed: int = 0) -> MotionDataset:
                 f"expected {persons} (pass --persons {dataset.persons})"
             )
         return dataset
+    loadable = [name for name, s in sources.items() if s.loader is not None]
+    if source is not None:
+        raise ValueError(
+            f"dataset {spec!r} is read from a prepared cache: run 'main.py prepare --dataset "
+            f"{spec} --source DIR --out CACHE' and pass CACHE (sources that load directly: "
+            f"{', '.join(loadable)})"
+        )
     raise ValueError(
-        f"unknown dataset {spec!r}; expected 'synthetic' or a cache folder (DIR or DIR:SPLIT) "
-        "written by 'main.py prepare'"
+        f"unknown dataset {spec!r}; expected a source that loads directly "
+        f"({', '.join(loadable)}) or a cache folder (DIR or DIR:SPLIT) written by "
+        "'main.py prepare'"
     )
-
-
-SYNTHETIC_CLIPS_PER_ACTION = 64
 
 
 def synthetic_dataset(
     persons: int, seed: int = 0, clips_per_action: int = SYNTHETIC_CLIPS_PER_ACTION
 ) -> MotionDataset:
     """The embedded procedural dataset for ``persons`` persons, as a `MotionDataset`."""
-    from core.data.synthetic import synthetic_clips
-
-    motions, labels, class_names = synthetic_clips(persons, clips_per_action, seed)
-    return MotionDataset.from_motions(
-        f"synthetic-{persons}p",
-        motions,
-        labels,
-        class_names,
-        metadata={"source": "synthetic", "seed": seed, "clips_per_action": clips_per_action},
-    )
+    loader = get_source("synthetic").loader
+    return from_source_clips(loader(persons=persons, seed=seed, clips_per_action=clips_per_action))

@@ -21,11 +21,20 @@ else ``class<k>``. The up axis is detected from head − pelvis unless given.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
-from core.data.amass import detect_up_axis, up_axis_rotation
+from core.data.cache import Clip
+from core.data.humanact12 import (
+    TRUST_PICKLE_OPTION,
+    UP_AXIS_OPTION,
+    PickleRefusedError,
+    restricted_loads,
+)
+from core.data.sources import Adapter, DataSource, PrepareError, Skipped, limb_clip, register
+from core.geometry import detect_up_axis, up_axis_rotation
 from core.motion import Motion
 from core.skeleton import Skeleton
 
@@ -85,8 +94,6 @@ def read_gta_sample(
     """``(joints (P, T, 22, 3) release order, label, fps)`` of one sample file."""
     path = Path(path)
     if path.suffix.lower() == ".pkl":
-        from core.data.humanact12 import PickleRefusedError, restricted_loads
-
         if not trust_pickle:
             raise PickleRefusedError(f"{path}: a pickle can run code when loaded; pass "
                                      "trust_pickle=True (--trust-pickle) to read it")  # fmt: skip
@@ -168,3 +175,59 @@ def gta_files(folder: str | os.PathLike, with_pickles: bool = False) -> list[Pat
         raise FileNotFoundError(f"{folder}: folder not found")
     suffixes = {".npz", ".pkl"} if with_pickles else {".npz"}
     return sorted(p for p in folder.rglob("*") if p.suffix.lower() in suffixes and p.is_file())
+
+
+# --- the gta data source ------------------------------------------------------------------
+
+
+def gta_adapter(source: Path, persons: int | None, split: str | None, *,
+                trust_pickle: bool = False, up_axis: str = "auto", **_) -> Adapter:  # fmt: skip
+    if persons is None or not 2 <= persons <= 5:
+        raise PrepareError("gta: pass --persons 2..5 (a cache holds one person count)")
+    files = gta_files(source, with_pickles=True)
+    if not files:
+        raise PrepareError(f"{source}: no .npz or .pkl sample files found")
+    classes = read_class_list(source)
+    fps_seen: list[float] = []
+
+    def split_of(path: Path) -> str:
+        rel = path.relative_to(source).parts
+        return rel[0] if len(rel) > 1 and rel[0] in ("train", "test", "val") else "train"
+
+    def run(tick) -> Iterator[Clip | Skipped]:
+        for path in files:
+            tick(1)
+            try:
+                joints, label, fps = read_gta_sample(path, trust_pickle=trust_pickle)
+                if joints.shape[0] != persons:
+                    yield Skipped(str(path), f"{joints.shape[0]} persons (this cache: {persons})")
+                    continue
+                name = label_name(label, classes, path)
+                if fps_seen and abs(fps - fps_seen[0]) > 1e-6:
+                    raise ValueError(f"{path}: {fps:g} fps, other samples have {fps_seen[0]:g}")
+                fps_seen.append(fps)
+                motion = gta_motion(joints, fps, name, up_axis, path)
+            except (ValueError, OSError) as exc:
+                yield Skipped(str(path), str(exc))
+                continue
+            yield limb_clip(
+                motion, str(path.relative_to(source).with_suffix("")), split_of(path), name
+            )
+
+    return Adapter(
+        dataset="gta", name=f"gta-{persons}p", skeleton=GTA22, representation="limbs",
+        persons=persons, fps=30.0, total=len(files), unit="file", run=run,
+        source_files=lambda: files + ([source / "classes.txt"] if classes else []),
+        class_names=None, options={"up_axis": up_axis, "layout": "assumed (see docs/datasets.md)"},
+    )  # fmt: skip
+
+
+register(
+    DataSource(
+        name="gta",
+        description="GTA Combat multi-person samples (.npz, or .pkl with --trust-pickle)",
+        options=(TRUST_PICKLE_OPTION, UP_AXIS_OPTION),
+        adapter=gta_adapter,
+        persons_help="2..5 (required)",
+    )
+)

@@ -24,12 +24,30 @@ import importlib
 import io
 import os
 import pickle
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
-from core.data.amass import detect_up_axis, load_rest_joints, smpl_features, up_axis_rotation
+from core.data.amass import (
+    REST_JOINTS_OPTION,
+    bone_lengths_of,
+    load_rest_joints,
+    smpl_features,
+)
+from core.data.cache import Clip
 from core.data.ntu import NTU_SUBSETS
+from core.data.sources import (
+    Adapter,
+    DataSource,
+    Option,
+    PrepareError,
+    Skipped,
+    register,
+    rot6d_extra,
+)
+from core.geometry import detect_up_axis, up_axis_rotation
+from core.skeleton import SMPL24
 
 # Action2Motion / ACTOR's HumanAct12 coarse labels, index = label value (check against the
 # release's label list: see docs/datasets.md).
@@ -39,6 +57,9 @@ HUMANACT12_CLASSES = (
 )  # fmt: skip
 NTU13_CLASSES = NTU_SUBSETS["ntu13"].class_names
 LAYOUTS = {"humanact12": HUMANACT12_CLASSES, "ntu13": NTU13_CLASSES}
+# Frame rates recorded for the pickles (not resampled; uncertain for HumanAct12, see
+# docs/datasets.md); --fps overrides.
+ACTION_PICKLE_FPS = {"humanact12": 20.0, "ntu13": 30.0}
 
 
 class PickleRefusedError(ValueError):
@@ -173,3 +194,71 @@ def action_pickle_clips(
         label = class_index(data["y"][i], layout, source, i)
         rep, _, origin = smpl_features(np.asarray(poses, np.float64), joints[:, 0], rest, c)
         yield i, rep, (joints @ c.T).astype(np.float32), origin, label
+
+
+# --- the humanact12 data source -----------------------------------------------------------
+
+
+def humanact12_adapter(source: Path, persons: int | None, split: str | None, *,
+                       trust_pickle: bool = False, layout: str = "humanact12",
+                       rest_joints: str | None = None, up_axis: str = "auto",
+                       fps: float | None = None, **_) -> Adapter:  # fmt: skip
+    if persons not in (None, 1):
+        raise PrepareError("humanact12: one person per clip; --persons must be 1")
+    if source.is_dir():
+        raise PrepareError(f"{source}: name the pickle file itself (e.g. humanact12poses.pkl): "
+                           "pickles are read only from a file named on the command line")  # fmt: skip
+    if layout not in LAYOUTS:
+        raise PrepareError(f"--layout must be one of {', '.join(LAYOUTS)}")
+    data = read_action_pickle(source, trust_pickle=trust_pickle)
+    rest = load_rest_joints(rest_joints)
+    classes = LAYOUTS[layout]
+
+    def run(tick) -> Iterator[Clip | Skipped]:
+        for i, rep, joints, origin, label in action_pickle_clips(
+            data, layout, rest, up_axis, str(source)
+        ):
+            tick(1)
+            yield Clip(f"{source.stem}/{i}", split or "train", classes[label], rep[None],
+                       joints[None], bone_lengths_of(joints[None]), origin)  # fmt: skip
+
+    return Adapter(
+        dataset="humanact12", name=layout, skeleton=SMPL24, representation="rot6d",
+        persons=1, fps=fps or ACTION_PICKLE_FPS[layout], total=len(data["poses"]),
+        unit="clip", run=run, source_files=lambda: [source], class_names=classes,
+        options={"layout": layout, "up_axis": up_axis}, extra=rot6d_extra(rest),
+    )  # fmt: skip
+
+
+TRUST_PICKLE_OPTION = Option(
+    "trust_pickle", bool,
+    help="allow reading pickles (restricted unpickler: numpy arrays and plain containers only)",
+)  # fmt: skip
+UP_AXIS_OPTION = Option(
+    "up_axis", default="auto", choices=("auto", "y", "-y", "z", "-z"),
+    help="the data's up axis (default auto: detected from the poses)",
+)  # fmt: skip
+
+register(
+    DataSource(
+        name="humanact12",
+        description="HumanAct12 / NTU-13 action pickles (SMPL joint rotations, 6D + translation)",
+        options=(
+            TRUST_PICKLE_OPTION,
+            Option(
+                "layout",
+                default="humanact12",
+                choices=tuple(LAYOUTS),
+                help="the class list of the pickle (default humanact12)",
+            ),  # fmt: skip
+            REST_JOINTS_OPTION,
+            UP_AXIS_OPTION,
+            Option(
+                "fps", float, help="the rate recorded in the cache (default 20, ntu13 layout 30)"
+            ),  # fmt: skip
+        ),
+        adapter=humanact12_adapter,
+        persons_help="1",
+        split_help="the split of every clip (default train)",
+    )
+)

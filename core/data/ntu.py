@@ -31,11 +31,22 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from core.data.cache import Clip
+from core.data.sources import (
+    Adapter,
+    DataSource,
+    Option,
+    PrepareError,
+    Skipped,
+    limb_clip,
+    register,
+)
 from core.motion import Motion
 from core.skeleton import NTU25
 
@@ -508,3 +519,97 @@ def ntu_files(folder: str | os.PathLike) -> list[Path]:
     if not folder.is_dir():
         raise FileNotFoundError(f"{folder}: folder not found")
     return sorted(folder.rglob("*.skeleton"), key=lambda p: (p.name, str(p)))
+
+
+# --- the ntu120 data source ---------------------------------------------------------------
+
+
+def ntu_adapter(source: Path, persons: int | None, split: str | None, *, subset: str | None = None,
+                missing: str | None = None, smooth_sigma: float = 3.0, **_) -> Adapter:  # fmt: skip
+    if subset is None:
+        subset = {None: "1p", 1: "1p", 2: "2p"}.get(persons)
+        if subset is None:
+            raise PrepareError(f"ntu120: --persons must be 1 or 2, got {persons}")
+    if subset not in NTU_SUBSETS:
+        raise PrepareError(f"ntu120: --subset must be one of {', '.join(NTU_SUBSETS)}")
+    chosen = NTU_SUBSETS[subset]
+    persons = persons or chosen.persons
+    protocol = split or "xsub"
+    if protocol not in SPLIT_PROTOCOLS:
+        raise PrepareError(
+            f"ntu120: --split must be one of {', '.join(SPLIT_PROTOCOLS)}, got {protocol!r}"
+        )
+    if missing is None and (source / MISSING_SKELETONS_FILE).is_file():
+        missing = str(source / MISSING_SKELETONS_FILE)
+    missing_names = read_missing_list(missing) if missing else set()
+    all_files = ntu_files(source)
+    if not all_files:
+        raise PrepareError(f"{source}: no .skeleton files found (searched recursively)")
+    files = []
+    for path in all_files:
+        try:
+            name = parse_sample_name(path)
+        except NTUError:
+            files.append((path, None))
+            continue
+        if chosen.label_of(name.action) is not None:
+            files.append((path, name))
+
+    def run(tick) -> Iterator[Clip | Skipped]:
+        for path, name in files:
+            tick(1)
+            if name is None:
+                yield Skipped(str(path), "file name is not an NTU sample name SsssCcccPpppRrrrAaaa")
+                continue
+            if str(name) in missing_names:
+                yield Skipped(
+                    str(path), f"listed in the missing-skeleton list {Path(missing).name}"
+                )
+                continue
+            label = chosen.class_names[chosen.label_of(name.action)]
+            try:
+                motion = sequence_to_motion(read_skeleton(path), persons, smooth_sigma, label)
+            except (ValueError, OSError) as exc:
+                yield Skipped(str(path), str(exc))
+                continue
+            yield limb_clip(motion, str(name), ntu_split(name, protocol), label)
+
+    return Adapter(
+        dataset="ntu120", name=chosen.name if persons == chosen.persons else f"{chosen.name}-{persons}p",
+        skeleton=NTU25, representation="limbs", persons=persons, fps=NTU_FPS,
+        total=len(files), unit="file", run=run,
+        source_files=lambda: [p for p, _ in files] + ([Path(missing)] if missing else []),
+        class_names=chosen.class_names,
+        options={"subset": subset, "split": protocol, "smooth_sigma": smooth_sigma,
+                 "missing_list": missing, "actions": list(chosen.actions)},
+    )  # fmt: skip
+
+
+register(
+    DataSource(
+        name="ntu120",
+        description="NTU RGB+D 120 raw .skeleton files (Kinect v2, NTU-25 joints, 30 fps)",
+        options=(
+            Option(
+                "subset",
+                choices=tuple(NTU_SUBSETS),
+                help="class subset (default: 1p for --persons 1, 2p for --persons 2)",
+            ),  # fmt: skip
+            Option(
+                "missing",
+                metavar="FILE",
+                help="missing-skeleton list (default: NTU_RGBD120_samples_with_missing_"
+                "skeletons.txt in the source folder, if present)",
+            ),  # fmt: skip
+            Option(
+                "smooth_sigma",
+                float,
+                3.0,
+                help="Gaussian smoothing along time in frames (0: none; default 3)",
+            ),  # fmt: skip
+        ),
+        adapter=ntu_adapter,
+        persons_help="1 or 2 (subset 1p / 2p)",
+        split_help=f"{', '.join(SPLIT_PROTOCOLS)} (default xsub)",
+    )
+)

@@ -21,7 +21,7 @@ Joint positions are turned into a rest skeleton plus per-frame joint rotations:
 * Euler angles: ``rotation_order`` (``"ZXY"`` by default, any permutation of XYZ) for every
   joint; ``CHANNELS 6 Xposition Yposition Zposition <rotations>`` on the root and
   ``CHANNELS 3 <rotations>`` elsewhere; ``R = R_first @ R_second @ R_third`` as BVH readers
-  compose them (see `core.data.bvh`). Angles are unwrapped along time so channels do not
+  compose them (see `core.geometry`). Angles are unwrapped along time so channels do not
   jump by 360°.
 * Leaves end with an ``End Site`` a quarter of their bone's length beyond them (Blender's
   importer needs a non-zero bone tail).
@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from core.atomic import atomic_path
-from core.data.bvh import matrix_to_euler
+from core.geometry import kabsch_rotation, matrix_to_euler, swing_rotation
 from core.motion import Motion
 from core.skeleton import Skeleton
 
@@ -55,39 +55,6 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n = np.linalg.norm(v, axis=-1, keepdims=True)
     small = n[..., 0] < _EPS
     return v / np.where(small[..., None], 1.0, n), small
-
-
-def _swing(a: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Smallest rotations taking the unit vector ``a (3,)`` to unit vectors ``u (T, 3)``."""
-    k = np.cross(a, u)
-    c = u @ a
-    kx = np.zeros(u.shape[:-1] + (3, 3))
-    kx[..., 0, 1], kx[..., 0, 2] = -k[..., 2], k[..., 1]
-    kx[..., 1, 0], kx[..., 1, 2] = k[..., 2], -k[..., 0]
-    kx[..., 2, 0], kx[..., 2, 1] = -k[..., 1], k[..., 0]
-    opposite = c < -1.0 + 1e-9
-    denom = np.where(opposite, 1.0, 1.0 + c)
-    r = np.eye(3) + kx + (kx @ kx) / denom[..., None, None]
-    if np.any(opposite):  # half turn about a fixed axis perpendicular to a
-        helper = np.eye(3)[int(np.argmin(np.abs(a)))]
-        n, _ = _unit(np.cross(a, helper))
-        r[opposite] = 2.0 * np.outer(n, n) - np.eye(3)
-    return r
-
-
-def _kabsch(rest: np.ndarray, current: np.ndarray) -> np.ndarray:
-    """Rotations ``R (T, 3, 3)`` minimising ``Σ_c |R rest_c - current_c|²``.
-
-    Args:
-        rest: ``(C, 3)`` rest child offsets; current: ``(T, C, 3)`` current child bones.
-    """
-    m = np.einsum("tci,cj->tij", current, rest)
-    u, _, vt = np.linalg.svd(m)
-    d = np.sign(np.linalg.det(u @ vt))
-    d = np.where(d == 0, 1.0, d)
-    u = u.copy()
-    u[..., :, 2] *= d[..., None]
-    return u @ vt
 
 
 def solve_rotations(joints: np.ndarray, skeleton: Skeleton):
@@ -132,13 +99,13 @@ def solve_rotations(joints: np.ndarray, skeleton: Skeleton):
             current = np.einsum("tji,tcj->tci", parent_world, bones[:, kids])  # parent frame
             sv = np.linalg.svd(rest, compute_uv=False)
             if len(kids) >= 2 and sv[1] > 0.05 * sv[0]:
-                rot = _kabsch(rest, current)
+                rot = kabsch_rotation(rest, current)
             else:
                 aim = int(np.argmax(mean_len[kids]))
                 a, _ = _unit(rest[aim])
                 u, small = _unit(current[:, aim])
                 u[small] = a
-                rot = _swing(a, u)
+                rot = swing_rotation(a, u)
         local[:, j] = rot
         world[j] = parent_world @ rot
     return offsets, local, x[:, 0].copy()
