@@ -1,85 +1,39 @@
-"""Live resampling: the state's generation fields → a `Clip`, off the GUI thread.
+"""Live resampling: a `core.sampling.SampleRequest` → a `Clip`, off the GUI thread.
 
-`generate` is the plain function (request in, clip out; no Qt). `ClipGenerator` listens to
-the `AppState`, waits for the controls to settle (a short single-shot debounce), and runs
-`generate` on one worker thread. At most one request is in flight; while it runs, newer
-requests replace each other, and a result that is already out of date when it arrives is
-dropped, so clips reach the state in order and only the latest one is shown.
+`generate` is the plain function (sampler + request in, clip out; no Qt). `ClipGenerator`
+waits for the controls to settle (a short single-shot debounce), builds a job on the GUI
+thread and runs it on one worker thread. By default the job is the `AppState`'s request
+(`AppState.sample_request`) served by its sampler; the Compare tab passes its own job
+builder, so both tabs sample on the same kind of worker through `MotionSampler.serve`. At
+most one job is in flight; while it runs, newer jobs replace each other, and a result that
+is already out of date when it arrives is dropped, so clips reach the state in order and
+only the latest one is shown.
+
+Threads: `MotionSampler.serve` runs a small (interactive) request on one intra-op thread of
+the thread that calls it and restores the count afterwards (`core.sampling.sampling_threads`),
+so the worker's clip stays fast on a busy machine, and a training thread of the app (its own
+thread, `app.training`) keeps the count it runs with.
 """
 
 from __future__ import annotations
 
-import math
-import os
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
-import torch
 from PySide6.QtCore import QEventLoop, QObject, QThread, QTimer, Signal, Slot
 
 from app.state import AppState, Clip
 from core.motion import Motion
-from core.prior import LengthScaleSpectrum
-from core.sampling import MotionSampler
+from core.sampling import MotionSampler, SampleRequest
 
 DEBOUNCE_MS = 40
 # Grid layout: samples stand side by side along x, this far apart at least (metres).
 MIN_SPACING = 1.2
 GAP = 0.8
 
-
-def limit_sampling_threads() -> int:
-    """Give torch half the cores (at least one) unless ``OMP_NUM_THREADS`` says otherwise.
-
-    One interactive clip is small work; more intra-op threads than that only compete with
-    the GUI thread and the renderer. On the shared 2-core development machine two threads
-    made a sample 3-8x slower than one. Returns the thread count in use.
-    """
-    if "OMP_NUM_THREADS" not in os.environ:
-        torch.set_num_threads(max(1, (os.cpu_count() or 2) // 2))
-    return torch.get_num_threads()
-
-
-@dataclass(frozen=True)
-class GenerationRequest:
-    """Everything one clip depends on.
-
-    ``seeds`` are the k grid samples; with ``seeds_b`` each latent is blended with the
-    matching seed-B latent by ``blend`` (see `blend_latents`).
-    """
-
-    sampler: MotionSampler
-    action: str
-    seeds: tuple[int, ...]
-    spectrum: LengthScaleSpectrum | None
-    frames: int
-    seeds_b: tuple[int, ...] | None = None
-    blend: float = 0.0
-    request_id: int = 0
-
-    @classmethod
-    def from_state(cls, state: AppState, request_id: int = 0) -> GenerationRequest | None:
-        if state.sampler is None:
-            return None
-        k = state.grid_count
-        return cls(
-            sampler=state.sampler,
-            action=state.action,
-            seeds=tuple(state.seed + i for i in range(k)),
-            spectrum=state.spectrum,
-            frames=state.frames,
-            seeds_b=tuple(state.seed_b + i for i in range(k)) if state.interpolate else None,
-            blend=state.blend,
-            request_id=request_id,
-        )
-
-
-def blend_latents(z_a: torch.Tensor, z_b: torch.Tensor, a: float) -> torch.Tensor:
-    """``((1 - a) z_A + a z_B) / sqrt((1 - a)^2 + a^2)``: a straight line between two prior
-    draws, rescaled so that the blend of two independent unit-variance draws has unit
-    variance again (a = 0 gives z_A, a = 1 gives z_B exactly)."""
-    return ((1.0 - a) * z_a + a * z_b) / math.sqrt((1.0 - a) ** 2 + a**2)
+Job = Callable[[], Clip]  # built on the GUI thread from immutable values, run on the worker
 
 
 def lay_out_side_by_side(samples: list[Motion]) -> Motion:
@@ -110,41 +64,27 @@ def lay_out_side_by_side(samples: list[Motion]) -> Motion:
     )
 
 
-def generate(request: GenerationRequest) -> Clip:
-    """Sample the request's clip(s); raises `core.sampling.SamplingError` for bad input."""
+def generate(sampler: MotionSampler, request: SampleRequest) -> Clip:
+    """Serve ``request`` and lay its samples out side by side; raises
+    `core.sampling.SamplingError` for bad input."""
     start = time.perf_counter()
-    sampler = request.sampler
-    if request.seeds_b is None:
-        samples = sampler.sample_many(
-            request.action, list(request.seeds), request.spectrum, request.frames
-        )
-    else:
-        index = sampler.action_index(request.action)
-        frames = sampler.config.frames
-        z_a = sampler.latents(list(request.seeds), request.spectrum, frames)
-        z_b = sampler.latents(list(request.seeds_b), request.spectrum, frames)
-        z = blend_latents(z_a, z_b, request.blend)
-        labels = torch.full((len(request.seeds),), index, dtype=torch.int64)
-        joints = sampler.decode(z, labels)[:, :, : request.frames]  # (k, P, T, J, 3)
-        samples = [
-            Motion(
-                j,
-                sampler.skeleton,
-                sampler.fps,
-                sampler.class_names[index],
-                seed,
-                metadata={"seed_b": seed_b, "blend": request.blend},
-            )
-            for j, seed, seed_b in zip(joints, request.seeds, request.seeds_b, strict=True)
-        ]
-    motion = lay_out_side_by_side(samples)
+    samples = sampler.serve(request)
     return Clip(
-        motion=motion,
+        motion=lay_out_side_by_side(samples),
         samples=tuple(samples),
         persons_per_sample=sampler.persons,
         generation_ms=(time.perf_counter() - start) * 1000.0,
-        request_id=request.request_id,
     )
+
+
+def state_job(state: AppState) -> Job | None:
+    """The state's current request served by its sampler (None without a model); raises
+    `core.sampling.SamplingError` for fields no request can hold."""
+    request = state.sample_request()
+    if request is None:
+        return None
+    sampler = state.sampler
+    return lambda: generate(sampler, request)
 
 
 def _error_text(exc: Exception) -> str:
@@ -154,28 +94,35 @@ def _error_text(exc: Exception) -> str:
 
 
 class _Worker(QObject):
-    """Lives on the generator's thread; runs one request at a time."""
+    """Lives on the generator's thread; runs one job at a time."""
 
     done = Signal(int, object, object)  # request id, Clip or None, error text or None
 
-    @Slot(object)
-    def run(self, request: GenerationRequest) -> None:
-        try:
-            clip = generate(request)
-        except Exception as exc:  # noqa: BLE001 - every failure is reported, none crashes
-            self.done.emit(request.request_id, None, _error_text(exc))
-        else:
-            self.done.emit(request.request_id, clip, None)
+    @Slot(int, object)
+    def run(self, request_id: int, job: Job) -> None:
+        clip, error = _run(job, request_id)
+        self.done.emit(request_id, clip, error)
+
+
+def _run(job: Job, request_id: int) -> tuple[Clip | None, str | None]:
+    try:
+        return replace(job(), request_id=request_id), None
+    except Exception as exc:  # noqa: BLE001 - every failure is reported, none crashes
+        return None, _error_text(exc)
 
 
 class ClipGenerator(QObject):
     """Regenerates the state's clip whenever a generation field changes.
 
     Args:
-        state: the `AppState` to listen to and to hand clips to.
+        state: the `AppState` to hand clips to (and, without ``make_job``, to listen to).
         threaded: sample on a worker thread (the app); False samples on the calling thread
             when the debounce fires (simple, deterministic tests).
         debounce_ms: how long the controls must be still before sampling starts.
+        make_job: called on the GUI thread when sampling starts; returns the `Job` to run
+            (or None: nothing to sample) and may raise ValueError (reported as ``failed``).
+            Default: `state_job`, scheduled by the state's generation fields; with another
+            builder the owner calls `schedule` itself.
 
     Signals: ``generated(Clip)`` after the state got a new clip, ``failed(str)`` with the
     reason when sampling raised (the previous clip stays), ``idle()`` when nothing is
@@ -185,7 +132,7 @@ class ClipGenerator(QObject):
     generated = Signal(object)
     failed = Signal(str)
     idle = Signal()
-    _submit = Signal(object)
+    _submit = Signal(int, object)
 
     def __init__(
         self,
@@ -193,30 +140,33 @@ class ClipGenerator(QObject):
         *,
         threaded: bool = True,
         debounce_ms: int = DEBOUNCE_MS,
+        make_job: Callable[[], Job | None] | None = None,
         parent: QObject | None = None,
     ) -> None:
         super().__init__(parent)
         self.state = state
+        self.make_job = make_job or (lambda: state_job(state))
         self._latest_id = 0
         self._in_flight = False
-        self._pending: GenerationRequest | None = None
+        self._pending: tuple[int, Job] | None = None
         self._closed = False
         self.dropped = 0  # results that arrived out of date (for tests and the status bar)
 
         self._debounce = QTimer(self, singleShot=True, interval=debounce_ms)
         self._debounce.timeout.connect(self.generate_now)
-        for signal in (
-            state.model_changed,
-            state.action_changed,
-            state.seed_changed,
-            state.spectrum_changed,
-            state.frames_changed,
-            state.grid_count_changed,
-            state.interpolate_changed,
-            state.seed_b_changed,
-            state.blend_changed,
-        ):
-            signal.connect(self.schedule)
+        if make_job is None:
+            for signal in (
+                state.model_changed,
+                state.action_changed,
+                state.seed_changed,
+                state.spectrum_changed,
+                state.frames_changed,
+                state.grid_count_changed,
+                state.interpolate_changed,
+                state.seed_b_changed,
+                state.blend_changed,
+            ):
+                signal.connect(self.schedule)
 
         self._thread: QThread | None = None
         self._worker: _Worker | None = None
@@ -247,44 +197,48 @@ class ClipGenerator(QObject):
             self._debounce.start()
 
     def generate_now(self) -> None:
-        """Sample the state's current request at once (no debounce)."""
+        """Sample the current request at once (no debounce)."""
         self._debounce.stop()
         if self._closed:
             return
-        self._latest_id += 1
-        request = GenerationRequest.from_state(self.state, self._latest_id)
-        if request is None:
+        job = self._next_job()
+        if job is None:
             self._emit_idle_if_done()
-            return
-        if self._thread is None:
-            self._run_here(request)
+        elif self._thread is None:
+            self._run_here(*job)
         elif self._in_flight:
-            self._pending = request  # replaces an older waiting request
+            self._pending = job  # replaces an older waiting job
         else:
             self._in_flight = True
-            self._submit.emit(request)
+            self._submit.emit(*job)
 
-    def generate_here(self) -> None:
-        """Sample the state's current request on the calling thread and wait for it (start-up,
-        so that the window opens on a clip). A request still running elsewhere is outdated
-        by this one and will be dropped."""
+    def generate_here(self) -> bool:
+        """Sample the current request on the calling thread and wait for it (start-up, so
+        that the window opens on a clip; the Compare tab's refresh). A job still running
+        elsewhere is outdated by this one and will be dropped. Returns whether a clip was
+        delivered."""
         self._debounce.stop()
         if self._closed:
-            return
-        self._latest_id += 1
-        request = GenerationRequest.from_state(self.state, self._latest_id)
+            return False
         self._pending = None
-        if request is not None:
-            self._run_here(request)
+        job = self._next_job()
+        return job is not None and self._run_here(*job)
 
-    def _run_here(self, request: GenerationRequest) -> None:
+    def _next_job(self) -> tuple[int, Job] | None:
+        """A new request id and the job to run; a job builder's error is reported here."""
+        self._latest_id += 1
         try:
-            clip = generate(request)
-        except Exception as exc:  # noqa: BLE001 - reported, the app keeps running
+            job = self.make_job()
+        except ValueError as exc:
             self._deliver(None, _error_text(exc))
-        else:
-            self._deliver(clip, None)
+            return None
+        return None if job is None else (self._latest_id, job)
+
+    def _run_here(self, request_id: int, job: Job) -> bool:
+        clip, error = _run(job, request_id)
+        self._deliver(clip, error)
         self._emit_idle_if_done()
+        return error is None
 
     @Slot(int, object, object)
     def _on_done(self, request_id: int, clip: Clip | None, error: str | None) -> None:
@@ -296,9 +250,9 @@ class ClipGenerator(QObject):
         else:
             self._deliver(clip, error)
         if self._pending is not None:
-            request, self._pending = self._pending, None
+            job, self._pending = self._pending, None
             self._in_flight = True
-            self._submit.emit(request)
+            self._submit.emit(*job)
         self._emit_idle_if_done()
 
     def _deliver(self, clip: Clip | None, error: str | None) -> None:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-from app.generation import limit_sampling_threads
 from app.main_window import run_app
 from app.models import ModelLoadError, default_source, load_model
 from app.settings import LabSettings, user_settings
@@ -31,8 +30,11 @@ def _restore_session(args: argparse.Namespace, settings: LabSettings) -> bool:
 
 
 def launch(args: argparse.Namespace) -> int:
-    """Open the window on the default model for ``args.persons`` (or the last session's)."""
-    limit_sampling_threads()
+    """Open the window on the default model for ``args.persons`` (or the last session's).
+
+    Torch keeps its default thread count (for the training panel); interactive sampling
+    limits only its own thread (`core.sampling.sampling_threads`).
+    """
     settings = LabSettings(None if args.screenshot is not None else user_settings())
     source, action = default_source(args.persons), args.action
     sampler = None

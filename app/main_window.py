@@ -312,6 +312,7 @@ class MainWindow(QMainWindow):
                 self.report_error,
                 self._ask_model_path,
                 manual_clock=self._manual_clock,
+                threaded=self.generator.threaded,
                 parent=self._compare_page,
             )
             self._compare_page.layout().addWidget(panel)
@@ -319,7 +320,10 @@ class MainWindow(QMainWindow):
             panel.view.set_ghost(self.ghost_action.isChecked())
             panel.state.clip_changed.connect(lambda _clip: self._update_export_actions())
             self.compare_panel = panel
-            panel.refresh()
+            if panel.generator.threaded:
+                panel.generator.generate_now()  # on the worker: the tab shows it when done
+            else:
+                panel.refresh()
         if self.tabs.currentIndex() != COMPARE_TAB:
             self.tabs.setCurrentIndex(COMPARE_TAB)
         return self.compare_panel

@@ -27,7 +27,6 @@ os.environ.setdefault("QT_API", "pyside6")
 from PySide6.QtCore import QEventLoop, QTimer  # noqa: E402
 from PySide6.QtWidgets import QApplication  # noqa: E402
 
-from app.generation import limit_sampling_threads  # noqa: E402
 from app.main_window import GENERATE_TAB, MainWindow  # noqa: E402
 from app.models import default_source, load_model  # noqa: E402
 from app.settings import APPLICATION, ORGANISATION, LabSettings  # noqa: E402
@@ -150,7 +149,6 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m app.screenshots", description=__doc__)
     parser.add_argument("out_dir", type=Path, help="folder for the PNG files")
     args = parser.parse_args(argv)
-    limit_sampling_threads()
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setOrganizationName(ORGANISATION)
     app.setApplicationName(f"{APPLICATION} (screenshots)")

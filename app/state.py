@@ -2,9 +2,10 @@
 
 Every field has a setter that validates, stores and emits the field's signal only when the
 value actually changed, so a panel that mirrors the state can set a field back without
-starting a loop. The state holds no widget and does no sampling or rendering: `ClipGenerator`
-(``app/generation.py``) turns the generation fields into a `Clip` and hands it back with
-`AppState.set_clip`; the viewport and the playback bar draw ``clip`` and ``frame``.
+starting a loop. The state holds no widget and does no sampling or rendering: its generation
+fields make one `core.sampling.SampleRequest` (`AppState.sample_request`), which
+`ClipGenerator` (``app/generation.py``) serves off the GUI thread and hands back as a `Clip`
+with `AppState.set_clip`; the viewport and the playback bar draw ``clip`` and ``frame``.
 """
 
 from __future__ import annotations
@@ -16,11 +17,12 @@ from PySide6.QtCore import QObject, Signal
 
 from core.motion import Motion
 from core.prior import LengthScaleSpectrum
-from core.sampling import MotionSampler
+from core.sampling import MAX_SEED, Interpolation, MotionSampler, SampleRequest, check_seed
+
+__all__ = ["MAX_GRID", "MAX_SEED", "AppState", "Clip", "LoopMode"]
 
 MAX_GRID = 8
 MIN_SPEED, MAX_SPEED = 0.25, 4.0
-MAX_SEED = 2**31 - 1
 
 
 class LoopMode(StrEnum):
@@ -120,9 +122,10 @@ class AppState(QObject):
 
     @property
     def default_spectrum(self) -> LengthScaleSpectrum | None:
+        """The model's own length-scales (`MotionSampler.default_length_scales`)."""
         if self.sampler is None:
             return None
-        return LengthScaleSpectrum.default(self.sampler.config.latent_channels)
+        return self.sampler.default_length_scales
 
     def set_model(self, sampler: MotionSampler, source: str = "") -> None:
         """Switch to ``sampler``; the action, frames and length-scales are kept where the new
@@ -150,6 +153,21 @@ class AppState(QObject):
                 signal.emit(getattr(self, name))
 
     # --- generation parameters ----------------------------------------------------------
+
+    def sample_request(self) -> SampleRequest | None:
+        """The generation fields as one request (None without a model): ``grid_count``
+        seeds from ``seed``, blended with seed B (+ i) when interpolating."""
+        if self.sampler is None:
+            return None
+        return SampleRequest.grid(
+            self.action,
+            self.seed,
+            self.grid_count,
+            length_scales=self.spectrum,
+            frames=self.frames,
+            persons=self.persons,
+            interpolation=Interpolation(self.seed_b, self.blend) if self.interpolate else None,
+        )
 
     def set_action(self, action: str) -> None:
         if self.sampler is not None and action not in self.sampler.class_names:
@@ -244,6 +262,5 @@ class AppState(QObject):
 
 
 def _check_seed(seed: int, name: str) -> int:
-    if not 0 <= int(seed) <= MAX_SEED:
-        raise ValueError(f"{name} must be between 0 and {MAX_SEED}, got {seed}")
-    return int(seed)
+    """`core.sampling.check_seed`: raises a ValueError naming the field."""
+    return check_seed(int(seed), name)

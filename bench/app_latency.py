@@ -35,7 +35,7 @@ from PySide6.QtCore import QEventLoop, QTimer  # noqa: E402
 from PySide6.QtGui import QGuiApplication  # noqa: E402
 from PySide6.QtWidgets import QApplication  # noqa: E402
 
-from app.generation import DEBOUNCE_MS, limit_sampling_threads  # noqa: E402
+from app.generation import DEBOUNCE_MS  # noqa: E402
 from app.main_window import MainWindow  # noqa: E402
 from app.models import default_source, load_model  # noqa: E402
 from app.state import AppState  # noqa: E402
@@ -87,19 +87,20 @@ def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     if args.threads is not None:
         torch.set_num_threads(args.threads)
-    else:
-        limit_sampling_threads()
     app = QApplication.instance() or QApplication(sys.argv[:1])
     state = AppState()
-    state.set_model(load_model(default_source(args.persons)), default_source(args.persons))
+    sampler = load_model(default_source(args.persons))
+    sampler.threads = args.threads  # None: the sampler's own choice (one thread per clip)
+    state.set_model(sampler, default_source(args.persons))
     window = MainWindow(state, threaded=not args.sync)
     window.resize(1024, 700)
     window.show()
     app.processEvents()
     platform = QGuiApplication.platformName()
+    threads = sampler.threads_for(state.sample_request()) or torch.get_num_threads()
     log(
         f"{args.control} changes, {args.persons} person(s), T={state.frames}, platform "
-        f"{platform}, {torch.get_num_threads()} torch thread(s), "
+        f"{platform}, {threads} sampling thread(s), "
         f"{'GUI thread' if args.sync else 'worker thread'}"
     )
     try:
@@ -129,7 +130,7 @@ def main(argv: list[str] | None = None) -> dict:
         "worker_thread": not args.sync,
         "persons": args.persons,
         "frames": state.frames,
-        "threads": torch.get_num_threads(),
+        "threads": threads,
         "load_average": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
         **processor_name(torch.device("cpu")),
     }

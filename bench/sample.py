@@ -3,13 +3,18 @@
 ::
 
     python -m bench.sample [--checkpoint default|PATH] [--persons 2] [--device auto|cpu|cuda]
-        [--threads N] [--repeats 50] [--batch 256]
+        [--threads N] [--repeats 50] [--batch 256] [--busy] [--busy-threads N]
 
-* ``ms_per_sample``: median wall time of ``MotionSampler.sample(action, seed)`` (batch 1,
-  T = 60: latent draw, generator, limbs → joints, `Motion`), after a warm-up.
+* ``ms_per_sample``: median wall time of ``MotionSampler.serve`` of a one-seed
+  `SampleRequest` (batch 1, T = 60: latent draw, generator, limbs → joints, `Motion`), after
+  a warm-up, with the thread count the sampler picks for it (``sample_threads``; ``--threads``
+  forces one count for every request); ``_min``, ``_max``, ``_p90`` and ``_mean`` beside it.
 * ``samples_per_s_batch256``: ``batch`` latents drawn with ``MotionSampler.latents``, then
   the generator forward + decode (``MotionSampler.decode``) timed; the latent draw is
   reported on its own (``ms_latents_batch256``).
+
+With ``--busy`` a second process keeps the CPU busy the whole time (a float32 matmul loop on
+``--busy-threads`` torch threads, all cores by default), as training beside the app does.
 
 Without a default model for ``--persons`` (``core.sampling.available_default_persons()``)
 it times a freshly initialised generator of the paper's NTU shape (``"model": "untrained
@@ -19,6 +24,11 @@ ntu2p"``): speed does not depend on the weights. The last line of stdout is one 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
 
 import numpy as np
 import torch
@@ -36,7 +46,7 @@ from bench.common import (
 )
 from core.models.generator import ActFormerGenerator, GeneratorConfig
 from core.representations import limbs_to_joints
-from core.sampling import MotionSampler, available_default_persons
+from core.sampling import MotionSampler, SampleRequest, available_default_persons
 from core.skeleton import NTU25
 from core.training import resolve_device
 
@@ -96,6 +106,35 @@ def load_sampler(checkpoint: str, persons: int) -> tuple[MotionSampler, str]:
     return untrained_sampler(persons)
 
 
+BUSY_LOOP = """
+import sys, torch
+torch.set_num_threads(int(sys.argv[1]))
+a = torch.randn(512, 512)
+print("busy", flush=True)
+while True:
+    a = torch.tanh(a @ a)
+"""
+
+
+@contextmanager
+def busy_process(threads: int | None):
+    """A CPU-bound process (a matmul loop on ``threads`` torch threads) for the block's
+    duration; None: nothing. Yields its description for the JSON."""
+    if threads is None:
+        yield None
+        return
+    busy = subprocess.Popen(
+        [sys.executable, "-c", BUSY_LOOP, str(threads)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        busy.stdout.readline()  # running
+        time.sleep(0.5)
+        yield {"kind": "torch float32 512x512 matmul loop", "threads": threads}
+    finally:
+        busy.terminate()
+        busy.wait()
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="python -m bench.sample", description=__doc__.splitlines()[0]
@@ -108,6 +147,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--warmup", type=int, default=5)
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--batch-repeats", type=int, default=5, help="timed batched decodes")
+    parser.add_argument("--busy", action="store_true", help="time beside a CPU-bound process")
+    parser.add_argument("--busy-threads", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args(argv)
     if min(args.persons, args.repeats, args.batch, args.batch_repeats) < 1 or args.warmup < 0:
         parser.error("--persons, --repeats, --batch and --batch-repeats must be ≥ 1")
@@ -118,22 +159,33 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
+    with busy_process(args.busy_threads if args.busy else None) as busy:
+        return run(args, busy)
+
+
+def run(args: argparse.Namespace, busy: dict | None) -> dict:
     set_threads(args.threads)
     device = resolve_device(args.device)
     sampler, model = load_sampler(args.checkpoint, args.persons)
     if device.type != "cpu":
         sampler = DeviceSampler(sampler, device)
+    sampler.threads = args.threads  # None: the sampler's own choice per request
     cfg = sampler.config
     action = sampler.class_names[0]
+    sample_threads = sampler.threads_for(SampleRequest(action)) or torch.get_num_threads()
     log(
         f"{model}: {cfg.persons} person(s), T={cfg.frames}, {len(sampler.class_names)} classes, "
-        f"{device}, {torch.get_num_threads()} threads"
+        f"{device}, {sample_threads} thread(s) per sample, {torch.get_num_threads()} batched"
+        + (f", beside {busy['kind']} on {busy['threads']} thread(s)" if busy else "")
     )
 
+    def one(seed: int) -> None:
+        sampler.serve(SampleRequest(action, (seed,)))
+
     for seed in range(args.warmup):
-        sampler.sample(action, seed=seed)
+        one(seed)
     single = [
-        timed_ms(lambda s=seed: sampler.sample(action, seed=s), device)
+        timed_ms(lambda s=seed: one(s), device)
         for seed in range(args.warmup, args.warmup + args.repeats)
     ]
     one = summary(single)
@@ -159,6 +211,11 @@ def main(argv: list[str] | None = None) -> dict:
         "ms_per_sample": round(one["median"], 3),
         "ms_per_sample_min": round(one["min"], 3),
         "ms_per_sample_max": round(one["max"], 3),
+        "ms_per_sample_p90": round(float(np.percentile(single, 90)), 3),
+        "ms_per_sample_mean": round(float(np.mean(single)), 3),
+        "sample_threads": sample_threads,
+        "busy": busy,
+        "load_average": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
         "repeats": args.repeats,
         "batch": args.batch,
         "samples_per_s_batch256": round(args.batch / (many["median"] / 1000.0), 1),

@@ -49,14 +49,14 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
 def cmd_montage(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from core.sampling import MotionSampler
+    from core.sampling import MotionSampler, SampleRequest
     from viewers.montage import montage, save_png
 
     sampler = MotionSampler.from_spec(args.checkpoint, args.persons)
     real_clip = _real_clips(args.data, sampler) if args.real else None
     rows = []
     for index, action in enumerate(sampler.class_names):
-        motions = [sampler.sample(action, args.seed + index)]
+        motions = sampler.serve(SampleRequest(action, (args.seed + index,)))
         if real_clip is not None:
             motions.append(real_clip(action, np.random.default_rng((args.seed, index, 10_000))))
         rows.append((action, motions))
@@ -68,13 +68,17 @@ def cmd_montage(args: argparse.Namespace) -> int:
 
 
 def _real_clips(data: str, sampler):
-    """``(action, rng) -> Motion``: a real clip of the action, the model's length."""
+    """``(action, rng) -> Motion``: a real clip of the action (a random one of the data set),
+    the model's length."""
     from dataclasses import replace
 
     if data == "synthetic":
-        from core.data.synthetic import synthesize
+        from core.data.dataset import SYNTHETIC_CLIPS_PER_ACTION
+        from core.data.synthetic import synthetic_clip
 
-        return lambda action, rng: synthesize(action, sampler.persons, rng)
+        return lambda action, rng: synthetic_clip(
+            action, sampler.persons, int(rng.integers(SYNTHETIC_CLIPS_PER_ACTION))
+        )
     from core.data.cache import load_cache_motions, resolve_cache_spec
 
     cache = resolve_cache_spec(data)
@@ -116,7 +120,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
         # Headless: go straight to EGL instead of VTK trying (and warning about) X first.
         os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-    from core.sampling import MotionSampler
+    from core.sampling import MotionSampler, SampleRequest
     from viewers.video import VideoSettings, check_settings, parse_size, video_format, write_video
 
     out = Path(args.out)
@@ -127,8 +131,9 @@ def cmd_render(args: argparse.Namespace) -> int:
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
         raise ValueError(f"{out}: output folder {folder} does not exist")
+    request = SampleRequest(args.action, (args.seed,), frames=args.frames, persons=args.persons)
     sampler = MotionSampler.from_spec(args.checkpoint, args.persons)
-    motion = sampler.sample(args.action, args.seed, None, args.frames, args.persons)
+    (motion,) = sampler.serve(request)
     write_video(motion, out, settings)
     fps = settings.fps or motion.fps
     print(f"wrote {out}: {motion.num_frames} frames, {width}x{height}, {fps:g} fps, "

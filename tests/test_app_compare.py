@@ -1,9 +1,11 @@
 """The Compare tab: a real data set clip next to a generated one, model A next to model B, one
-clock for both sides (advanced by hand), linked cameras, and its video export."""
+clock for both sides (advanced by hand), linked cameras, its video export, and its sampling
+worker (the Generate tab's `ClipGenerator`, serving `core.sampling.SampleRequest`s)."""
 
 from __future__ import annotations
 
 import shutil
+import threading
 
 import imageio_ffmpeg
 import numpy as np
@@ -11,6 +13,7 @@ import pytest
 import shiboken6
 from PIL import Image
 from PySide6.QtCore import QCoreApplication, QEvent
+from test_sampling import SINGLE_LENGTH_SCALE, single_length_scale_model
 
 from app.main_window import MainWindow
 from app.models import default_source, load_model
@@ -20,7 +23,8 @@ from app.state import AppState
 from app.video_export import VideoExportDialog, VideoRequest, VideoSource, with_suffix
 from core.data.cache import CacheWriter
 from core.data.cache import Clip as CacheClip
-from core.sampling import DEFAULT_MODELS
+from core.prior import LengthScaleSpectrum
+from core.sampling import DEFAULT_MODELS, SampleRequest
 from core.skeleton import NTU25
 from viewers.side_by_side import centred
 from viewers.video import VideoSettings
@@ -54,6 +58,7 @@ def panel(qtbot, main_state, tmp_path):
         LabSettings(),
         lambda title, text: errors.append((title, text)),
         manual_clock=True,
+        threaded=False,
     )
     widget.errors = errors
     widget.resize(900, 500)
@@ -313,3 +318,59 @@ def test_bad_cache_folders_are_reported(panel, tmp_path) -> None:
     assert "1-person clips" in panel.errors[2][1]
     assert panel.dataset is None and panel.dataset_box.currentData() == "synthetic"
     assert panel.refresh()  # the synthetic data set still works
+
+
+def test_the_pair_is_made_on_the_worker_and_stale_pairs_are_dropped(qtbot, main_state, sampler):
+    threads: list[str] = []
+    hook = sampler.generator.register_forward_pre_hook(
+        lambda *_: threads.append(threading.current_thread().name)
+    )
+    panel = ComparePanel(main_state, LabSettings(), lambda *error: pytest.fail(str(error)),
+                         manual_clock=True)  # fmt: skip
+    try:
+        assert panel.generator.threaded and panel.flush()
+        delivered = []
+        panel.generator.generated.connect(delivered.append)
+        for seed in (1, 2, 3, 4, 5):  # faster than the worker: 1 runs, 5 replaces 2-4
+            panel.seed_spin.setValue(seed)
+            panel.generator.generate_now()
+        assert panel.flush()
+        assert [clip.samples[1].seed for clip in delivered] == [5]
+        assert panel.generator.dropped == 1 and panel.state.clip is delivered[0]
+        assert threads and threading.main_thread().name not in threads
+        expected = sampler.serve(SampleRequest(ACTION, (5,)))[0]
+        np.testing.assert_array_equal(panel.state.clip.samples[1].joints, centred(expected).joints)
+    finally:
+        hook.remove()
+        panel.close_view()
+        panel.close()
+        panel.deleteLater()
+        QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
+
+
+def test_both_tabs_sample_a_single_length_scale_model_with_its_length_scale(qtbot, tmp_path):
+    """A model trained with one length-scale is sampled with it unless told otherwise, in
+    the Generate tab and in the Compare tab alike (the default is the model's own)."""
+    source = str(single_length_scale_model(tmp_path))
+    model = load_model(source)
+    state = AppState()
+    state.set_model(model, source)
+    state.set_action(ACTION)
+    window = MainWindow(state, settings=LabSettings(), threaded=False, manual_clock=True,
+                        report_error=lambda title, text: pytest.fail(f"{title}: {text}"))  # fmt: skip
+    window.show()
+    qtbot.waitExposed(window)
+    try:
+        (expected,) = model.serve(SampleRequest(ACTION, (0,), length_scales=SINGLE_LENGTH_SCALE))
+        (spectrum,) = model.serve(
+            SampleRequest(ACTION, (0,), length_scales=LengthScaleSpectrum.default(120))
+        )
+        assert not np.allclose(expected.joints, spectrum.joints, atol=1e-3)
+        assert state.spectrum == LengthScaleSpectrum(SINGLE_LENGTH_SCALE, SINGLE_LENGTH_SCALE)
+        np.testing.assert_array_equal(state.clip.samples[0].joints, expected.joints)
+        panel = window.show_compare()
+        np.testing.assert_array_equal(panel.state.clip.samples[1].joints, centred(expected).joints)
+    finally:
+        window.close()
+        window.deleteLater()
+        QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)

@@ -1,30 +1,26 @@
 """The lab's model side: `AppState` events, the playback clock, sampling requests, export.
 
 No window is opened here: the clock is driven with `PlaybackClock.advance`, sampling runs
-through `app.generation.generate` or a `ClipGenerator` on its worker thread.
+through `app.generation.generate` (a `core.sampling.SampleRequest`, as `AppState.sample_request`
+makes it) or a `ClipGenerator` on its worker thread. The request itself is tested in
+``tests/test_sampling.py``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 from motions import walking_motion
 
 from app.export import export_motions, sample_paths
-from app.generation import (
-    ClipGenerator,
-    GenerationRequest,
-    blend_latents,
-    generate,
-    lay_out_side_by_side,
-)
+from app.generation import ClipGenerator, generate, lay_out_side_by_side
 from app.models import ModelLoadError, default_source, load_model
 from app.playback import PlaybackClock
 from app.settings import MAX_RECENT, LabSettings, ini_settings
 from app.state import AppState, Clip, LoopMode
 from core.motion import Motion
 from core.prior import LengthScaleSpectrum
+from core.sampling import Interpolation, SampleRequest
 
 pytestmark = [pytest.mark.gui, pytest.mark.usefixtures("one_torch_thread")]
 
@@ -177,45 +173,58 @@ def test_the_timer_runs_faster_at_higher_speed(qtbot, qapp) -> None:
 # --- sampling ---------------------------------------------------------------------------
 
 
-def _request(sampler, **fields) -> GenerationRequest:
-    base = dict(
-        sampler=sampler, action=sampler.class_names[0], seeds=(0,), spectrum=None, frames=60
-    )
-    return GenerationRequest(**{**base, **fields})
+def _request(sampler, seeds=(0,), frames=60, **fields) -> SampleRequest:
+    return SampleRequest(sampler.class_names[0], seeds, frames=frames, **fields)
 
 
 def test_same_request_same_joints_other_seed_other_joints(sampler2) -> None:
-    a = generate(_request(sampler2))
-    again = generate(_request(sampler2))
-    other = generate(_request(sampler2, seeds=(1,)))
+    a = generate(sampler2, _request(sampler2))
+    again = generate(sampler2, _request(sampler2))
+    other = generate(sampler2, _request(sampler2, seeds=(1,)))
     np.testing.assert_array_equal(a.motion.joints, again.motion.joints)
     assert not np.allclose(a.motion.joints, other.motion.joints)
     assert a.generation_ms is not None and a.generation_ms > 0
 
 
 def test_interpolation_ends_are_the_two_seeds(sampler2) -> None:
-    seed_a = generate(_request(sampler2, seeds=(3,)))
-    seed_b = generate(_request(sampler2, seeds=(9,)))
-    at_0 = generate(_request(sampler2, seeds=(3,), seeds_b=(9,), blend=0.0))
-    at_1 = generate(_request(sampler2, seeds=(3,), seeds_b=(9,), blend=1.0))
-    half = generate(_request(sampler2, seeds=(3,), seeds_b=(9,), blend=0.5))
+    seed_a = generate(sampler2, _request(sampler2, seeds=(3,)))
+    seed_b = generate(sampler2, _request(sampler2, seeds=(9,)))
+    at_0 = generate(sampler2, _request(sampler2, seeds=(3,), interpolation=Interpolation(9, 0.0)))
+    at_1 = generate(sampler2, _request(sampler2, seeds=(3,), interpolation=Interpolation(9, 1.0)))
+    half = generate(sampler2, _request(sampler2, seeds=(3,), interpolation=Interpolation(9, 0.5)))
     np.testing.assert_allclose(at_0.motion.joints, seed_a.motion.joints, atol=1e-5)
     np.testing.assert_allclose(at_1.motion.joints, seed_b.motion.joints, atol=1e-5)
     assert not np.allclose(half.motion.joints, seed_a.motion.joints, atol=1e-3)
     assert half.samples[0].metadata == {"seed_b": 9, "blend": 0.5}
 
 
-def test_blend_keeps_the_prior_variance() -> None:
-    g = torch.Generator().manual_seed(0)
-    z_a, z_b = torch.randn(2, 200_000, generator=g)
-    for a in (0.0, 0.3, 0.5, 1.0):
-        assert abs(float(blend_latents(z_a, z_b, a).std()) - 1.0) < 0.01
+def test_the_state_makes_one_request(qapp, sampler2) -> None:
+    state = AppState()
+    assert state.sample_request() is None
+    state.set_model(sampler2, default_source(2))
+    state.set_action(sampler2.class_names[2])
+    state.set_seed(5)
+    state.set_grid_count(3)
+    state.set_frames(12)
+    state.set_interpolate(True)
+    state.set_seed_b(40)
+    state.set_blend(0.25)
+    assert state.sample_request() == SampleRequest(
+        sampler2.class_names[2],
+        (5, 6, 7),
+        sampler2.default_length_scales,
+        frames=12,
+        persons=2,
+        interpolation=Interpolation(40, 0.25),
+    )
 
 
 def test_grid_puts_k_samples_side_by_side(sampler2) -> None:
-    clip = generate(_request(sampler2, seeds=(5, 6, 7), frames=12))
+    clip = generate(sampler2, _request(sampler2, seeds=(5, 6, 7), frames=12))
     assert clip.motion.joints.shape[:2] == (6, 12) and len(clip.samples) == 3
-    singles = [generate(_request(sampler2, seeds=(s,), frames=12)).motion for s in (5, 6, 7)]
+    singles = [
+        generate(sampler2, _request(sampler2, seeds=(s,), frames=12)).motion for s in (5, 6, 7)
+    ]
     for sample, single in zip(clip.samples, singles, strict=True):
         np.testing.assert_allclose(sample.joints, single.joints, atol=1e-5)
     spacing = clip.motion.metadata["spacing"]
@@ -264,7 +273,7 @@ def test_a_bad_model_file_is_a_load_error(tmp_path) -> None:
 
 
 def test_export_writes_one_npz_per_sample(tmp_path, sampler1) -> None:
-    clip = generate(_request(sampler1, seeds=(2, 3), frames=10))
+    clip = generate(sampler1, _request(sampler1, seeds=(2, 3), frames=10))
     paths = export_motions(clip.samples, tmp_path / "walk.npz")
     assert [p.name for p in paths] == ["walk-seed2.npz", "walk-seed3.npz"]
     for path, sample in zip(paths, clip.samples, strict=True):

@@ -64,6 +64,10 @@ def test_actions_lists_classes(model):
         (["--action", "class0", "--persons", "3"], "generates 2 person(s), not 3"),
         (["--action", "class0", "--length-scales", "5", "1", "1"], "below the minimum"),
         (["--action", "class0", "--length-scales", "0", "1", "1"], "must be a positive"),
+        (["--action", "class0", "--length-scale", "-1"], "must be a positive number"),
+        (["--action", "class0", "--seed", "-1"], "seed must be between 0 and 2147483647"),
+        (["--action", "class0", "--frames", "0"], "frames must be a positive integer"),
+        (["--action", "class0", "--frames", "99"], "frames must be between 1 and 16"),
     ],
 )
 def test_sample_bad_input(model, tmp_path, extra, message):
@@ -72,6 +76,35 @@ def test_sample_bad_input(model, tmp_path, extra, message):
     assert result.returncode == 2
     assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1
     assert list(tmp_path.iterdir()) == []
+
+
+def test_sample_uses_the_models_own_length_scale(tmp_path):
+    """A single-length-scale model is sampled with its length-scale unless told otherwise."""
+    from test_sampling import SINGLE_LENGTH_SCALE, single_length_scale_model
+
+    from core.prior import LengthScaleSpectrum
+    from core.sampling import MotionSampler, SampleRequest
+    from main import main
+
+    model = single_length_scale_model(tmp_path)
+    outs = {name: tmp_path / f"{name}.npz" for name in ("default", "number", "spectrum")}
+    options = {"default": [], "number": ["--length-scale", SINGLE_LENGTH_SCALE],
+               "spectrum": ["--length-scales", 100 / 120, 100, 1]}  # fmt: skip
+    for name, out in outs.items():
+        argv = ["sample", "--checkpoint", model, "--action", "hug", "--seed", 3, "--out", out]
+        assert main([str(a) for a in argv + options[name]]) == 0
+    (expected,) = MotionSampler.load(model).serve(
+        SampleRequest("hug", (3,), length_scales=SINGLE_LENGTH_SCALE)
+    )
+    with np.load(outs["default"]) as a, np.load(outs["number"]) as b:
+        np.testing.assert_array_equal(a["joints"], expected.joints)
+        np.testing.assert_array_equal(b["joints"], expected.joints)
+    (spectrum,) = MotionSampler.load(model).serve(
+        SampleRequest("hug", (3,), length_scales=LengthScaleSpectrum.default(120))
+    )
+    with np.load(outs["spectrum"]) as c:
+        np.testing.assert_array_equal(c["joints"], spectrum.joints)
+        assert not np.allclose(c["joints"], expected.joints, atol=1e-3)
 
 
 def test_missing_and_corrupt_checkpoints(tmp_path, model):

@@ -7,9 +7,13 @@ and one frame counter, so the two sides always show the same moment (a shorter s
 its last pose). The view is one `QtInteractor` with two renderers whose fixed-preset
 cameras are linked (`viewers.side_by_side.SideBySideScene`).
 
+The pair is made on a `ClipGenerator` worker, as the Generate tab's clips are: the controls
+become a job on the GUI thread (a `core.sampling.SampleRequest` per model, checked there),
+the worker serves it (`MotionSampler.serve`), and out-of-date pairs are dropped.
+
 Real clips come from the embedded synthetic data set by default, exactly as training sees
-it: clip ``index`` of action ``a`` is `core.data.synthetic.synthesize` with the data set's
-random stream ``(seed 0, label, index)``. A prepared cache folder (``main.py prepare``;
+it: clip ``index`` of action ``a`` is `core.data.synthetic.synthetic_clip` (the data set's
+own function for that clip). A prepared cache folder (``main.py prepare``;
 ``DIR`` or ``DIR:SPLIT``) can be opened instead: its clips are browsed by action
 (`core.data.cache.load_cache_motions`), clip ``index`` being the index-th clip of the action
 in the split. Both sides are centred on the ground for the shared camera.
@@ -21,7 +25,7 @@ import os
 from collections.abc import Callable
 from enum import StrEnum
 
-from PySide6.QtCore import QSignalBlocker, Qt, QTimer, Signal
+from PySide6.QtCore import QSignalBlocker, Qt, Signal
 from PySide6.QtWidgets import (
     QComboBox,
     QFileDialog,
@@ -36,6 +40,7 @@ from PySide6.QtWidgets import (
 )
 
 from app.errors import ErrorReporter
+from app.generation import ClipGenerator, Job
 from app.models import ModelLoadError, default_source, display_name, load_model
 from app.panels.playback import PlaybackBar
 from app.playback import PlaybackClock
@@ -45,7 +50,7 @@ from core.data.cache import load_cache_motions, read_manifest, resolve_cache_spe
 from core.data.dataset import SYNTHETIC_CLIPS_PER_ACTION
 from core.data.synthetic import synthetic_clip
 from core.motion import Motion
-from core.sampling import MotionSampler, SamplingError, available_default_persons
+from core.sampling import MotionSampler, SampleRequest, available_default_persons
 from viewers.side_by_side import SideBySideScene, centred
 
 os.environ.setdefault("QT_API", "pyside6")
@@ -53,7 +58,6 @@ from pyvistaqt import QtInteractor  # noqa: E402
 
 OPEN_ITEM = "__open__"
 SYNTHETIC = "synthetic"
-DEBOUNCE_MS = 40
 DATA_SEED = 0  # the seed of the default data set (`load_dataset("synthetic", P)`)
 
 
@@ -185,6 +189,7 @@ class ComparePanel(QWidget):
         ask_dataset_folder: a prepared cache folder chosen by the user (default: a
             `QFileDialog`); the real side browses it instead of the synthetic data set.
         manual_clock: playback only through ``clock.advance(ms)`` (tests).
+        threaded: make the pairs on a worker thread (False: on the GUI thread, for tests).
     """
 
     def __init__(
@@ -196,6 +201,7 @@ class ComparePanel(QWidget):
         ask_dataset_folder: Callable[[], str | None] | None = None,
         *,
         manual_clock: bool = False,
+        threaded: bool = True,
         parent: QWidget | None = None,
     ) -> None:
         super().__init__(parent)
@@ -216,8 +222,11 @@ class ComparePanel(QWidget):
         self.follow_main_model = True  # model A is the lab's model until chosen here
         main_state.model_changed.connect(self._on_main_model)
 
-        self._debounce = QTimer(self, singleShot=True, interval=DEBOUNCE_MS)
-        self._debounce.timeout.connect(self.refresh)
+        self.generator = ClipGenerator(
+            self.state, threaded=threaded, make_job=self._job, parent=self
+        )
+        self.generator.failed.connect(lambda reason: self.report_error("Cannot compare", reason))
+        self.generator.generated.connect(self._on_generated)
 
         column = QVBoxLayout(self)
         column.setContentsMargins(0, 0, 0, 0)
@@ -485,70 +494,80 @@ class ComparePanel(QWidget):
         self.schedule()
 
     def schedule(self, *_args) -> None:
-        self._debounce.start()
+        """Make the pair once the controls were still for a bit (on the worker)."""
+        self.generator.schedule()
 
-    def pair(self) -> tuple[tuple[Motion, Motion], tuple[str, str]]:
-        """The two clips the controls describe and their titles; raises ValueError
-        (`SamplingError`, `ModelLoadError`) when they cannot be made."""
+    def _job(self) -> Job:
+        """The pair the controls describe, as a job for the worker. What can be checked
+        without sampling (the action, the models, the data set) is checked here: raises
+        ValueError (`SamplingError`, `ModelLoadError`)."""
         action, seed = self.action, self.seed_spin.value()
         if not action:
             raise ValueError("choose an action")
+        request = SampleRequest(action, (seed,))
         model_a = self.sampler("a")
-        generated = model_a.sample(action, seed)
+        model_a.check(request)
         title_a = f"{display_name(self.sources['a'])} · seed {seed}"
-        if self.mode == CompareMode.REAL:
-            index = self.clip_spin.value()
+        mode = self.mode
+        if mode == CompareMode.REAL:
+            index, persons, cached = self.clip_spin.value(), model_a.persons, None
             if self.dataset is None:
-                real = real_clip(action, model_a.persons, index)
                 label = f"real · clip {index}"
             else:
-                if self.dataset.persons != model_a.persons:
+                if self.dataset.persons != persons:
                     raise ValueError(
                         f"the data set holds {self.dataset.persons}-person clips, model A "
-                        f"makes {model_a.persons}-person motions"
+                        f"makes {persons}-person motions"
                     )
-                real = self.dataset.clip(action, index)
-                label = f"real · {self.dataset.name} · {real.metadata.get('name', index)}"
-            return (centred(real), centred(generated)), (
-                label,
-                f"generated · {title_a}",
-            )
+                cached = self.dataset.clip(action, index)
+                label = f"real · {self.dataset.name} · {cached.metadata.get('name', index)}"
+            titles = (label, f"generated · {title_a}")
+
+            def real_and_generated() -> Clip:
+                real = cached if cached is not None else real_clip(action, persons, index)
+                return _pair_clip(real, model_a.serve(request)[0], titles, mode)
+
+            return real_and_generated
         model_b = self.sampler("b")
-        other = model_b.sample(action, seed)
-        return (centred(generated), centred(other)), (
-            f"A · {title_a}",
-            f"B · {display_name(self.sources['b'])} · seed {seed}",
-        )
+        model_b.check(request)
+        titles = (f"A · {title_a}", f"B · {display_name(self.sources['b'])} · seed {seed}")
+
+        def model_a_and_b() -> Clip:
+            return _pair_clip(model_a.serve(request)[0], model_b.serve(request)[0], titles, mode)
+
+        return model_a_and_b
 
     def refresh(self) -> bool:
-        """Make and show the pair now; failures are reported (the old pair stays)."""
-        self._debounce.stop()
-        try:
-            (left, right), titles = self.pair()
-        except (ValueError, SamplingError) as exc:
-            self.report_error("Cannot compare", str(exc))
-            return False
-        longest = left if left.num_frames >= right.num_frames else right
-        clip = Clip(
-            motion=longest,
-            samples=(left, right),
-            persons_per_sample=left.num_persons,
-            metadata={"titles": titles, "mode": self.mode.value},
-        )
-        self.state.set_clip(clip)
+        """Make and show the pair now, on the calling thread; failures are reported (the
+        old pair stays). Returns whether a new pair is shown."""
+        return self.generator.generate_here()
+
+    def _on_generated(self, clip: Clip) -> None:
+        (left, right), titles = clip.samples, clip.metadata["titles"]
         self.info_label.setText(
             f"{titles[0]}: {left.num_frames} frames\n{titles[1]}: {right.num_frames} frames"
         )
-        return True
 
-    def flush(self) -> None:
-        """Run a scheduled refresh now (tests)."""
-        if self._debounce.isActive():
-            self.refresh()
+    def flush(self) -> bool:
+        """Make a scheduled pair now and wait until it is shown (tests)."""
+        return self.generator.flush()
 
     def close_view(self) -> None:
-        """Stop the clock and free the render window (while its GL context exists)."""
-        self._debounce.stop()
+        """Stop sampling and the clock; free the render window (while its GL context
+        exists)."""
+        self.generator.close()
         self.clock.stop()
         self.state.set_playing(False)
         self.view.close_plotter()
+
+
+def _pair_clip(left: Motion, right: Motion, titles: tuple[str, str], mode: CompareMode) -> Clip:
+    """Both sides centred on the ground in one `Clip` (its ``motion`` is the longer side)."""
+    left, right = centred(left), centred(right)
+    longest = left if left.num_frames >= right.num_frames else right
+    return Clip(
+        motion=longest,
+        samples=(left, right),
+        persons_per_sample=left.num_persons,
+        metadata={"titles": titles, "mode": mode.value},
+    )
