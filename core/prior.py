@@ -9,6 +9,7 @@ changing the app's sliders costs one factorisation, and a draw is one batched ma
 
 from __future__ import annotations
 
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Literal
@@ -81,19 +82,22 @@ def kernel_factors(frames: int, length_scales: np.ndarray) -> torch.Tensor:
 
 _FACTOR_CACHE: OrderedDict[tuple, torch.Tensor] = OrderedDict()
 _FACTOR_CACHE_SIZE = 32
+_FACTOR_CACHE_LOCK = threading.Lock()  # the app samples from two worker threads
 
 
 def _cached_factors(frames: int, length_scales: np.ndarray) -> torch.Tensor:
     key = (frames, tuple(np.round(length_scales, 12).tolist()))
-    factors = _FACTOR_CACHE.get(key)
-    if factors is None:
-        unique, index = np.unique(np.asarray(key[1]), return_inverse=True)
-        factors = kernel_factors(frames, unique)[torch.from_numpy(index)].float()
+    with _FACTOR_CACHE_LOCK:
+        factors = _FACTOR_CACHE.get(key)
+        if factors is not None:
+            _FACTOR_CACHE.move_to_end(key)
+            return factors
+    unique, index = np.unique(np.asarray(key[1]), return_inverse=True)
+    factors = kernel_factors(frames, unique)[torch.from_numpy(index)].float()
+    with _FACTOR_CACHE_LOCK:
         _FACTOR_CACHE[key] = factors
         if len(_FACTOR_CACHE) > _FACTOR_CACHE_SIZE:
             _FACTOR_CACHE.popitem(last=False)
-    else:
-        _FACTOR_CACHE.move_to_end(key)
     return factors
 
 

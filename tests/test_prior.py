@@ -88,3 +88,27 @@ def test_kernel_factors_reproduce_kernels():
     factors = kernel_factors(40, scales).numpy()
     for f, s in zip(factors, scales, strict=True):
         np.testing.assert_allclose(f @ f.T, squared_exponential_kernel(40, s), atol=1e-10)
+
+
+def test_factor_cache_is_safe_under_concurrent_use():
+    import threading
+
+    from core.prior import _FACTOR_CACHE_SIZE
+
+    errors: list[BaseException] = []
+
+    def draw(offset: int) -> None:
+        try:
+            for i in range(3 * _FACTOR_CACHE_SIZE):
+                GaussianProcessPrior(
+                    8, 2, 1.0 + ((i + offset) % (2 * _FACTOR_CACHE_SIZE))
+                ).factors()
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=draw, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
