@@ -19,12 +19,14 @@ iteration in progress.
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from pathlib import Path
 
+import torch
 from PySide6.QtCore import (
     QCoreApplication,
     QMutex,
@@ -225,6 +227,9 @@ class _Worker(QObject):
 
     @Slot()
     def run(self) -> None:
+        # this thread's own intra-op thread count, set before its first torch operation
+        # (the count is per thread; a sample running at that moment must not decide it)
+        torch.set_num_threads(os.cpu_count() or 1)
         trainer = None
         try:
             trainer = self.factory(self.request)

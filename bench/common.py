@@ -14,9 +14,10 @@ from pathlib import Path
 import torch
 
 from core.data.dataset import MotionDataset
+from core.geometry import axis_angle_to_matrix, forward_kinematics
+from core.hardware import cpu_capabilities
 from core.motion import Motion
-from core.representations import bone_lengths, forward_kinematics, rest_offsets_from_joints
-from core.rotations import axis_angle_to_matrix
+from core.representations import bone_lengths, rest_offsets_from_joints
 from core.skeleton import NTU25
 
 FPS = 30.0
@@ -117,14 +118,16 @@ def processor_name(device: torch.device) -> dict[str, str]:
     return {"cpu": platform.processor() or platform.machine()}
 
 
-def machine_facts(device: torch.device) -> dict[str, str | int]:
-    """What a figure was measured on: device, threads, torch and Python versions, processor."""
+def machine_facts(device: torch.device) -> dict:
+    """What a figure was measured on: device, threads, torch and Python versions, processor,
+    and the CPU's bf16-related capabilities (`core.hardware.cpu_capabilities`)."""
     return {
         "device": str(device),
         "threads": torch.get_num_threads(),
         "torch": torch.__version__,
         "python": sys.version.split()[0],
         **processor_name(device),
+        "cpu_capabilities": cpu_capabilities().to_dict(),
     }
 
 

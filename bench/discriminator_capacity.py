@@ -25,7 +25,8 @@ import torch.nn.functional as F
 from bench.common import emit, log, machine_facts, set_threads
 from core.data.dataset import load_dataset
 from core.data.windows import WindowSampler
-from core.models.discriminator import DiscriminatorConfig, GraphDiscriminator
+from core.models.discriminator import DiscriminatorConfig
+from core.models.kernels import build_discriminator
 from core.sampling import MotionSampler
 
 POOL = 1024  # generated clips the discriminator sees (drawn once)
@@ -79,7 +80,7 @@ def train_discriminator(dataset, fakes, labels, mode: str, args) -> dict:
         use_spectral_norm=mode != "none",
         filter_norm="per-joint" if mode == "per-joint" else "stack",
     )
-    d = GraphDiscriminator(cfg)
+    d = build_discriminator(cfg, "fast")
     opt = torch.optim.Adam(d.parameters(), lr=2e-4, betas=(0.0, 0.999))
     windows = WindowSampler(dataset, seed=args.seed)
     b, trace, accuracies = args.batch, [], []

@@ -5,7 +5,8 @@ one generator update, with the paper's generator (T = 60, C0 = 120, width 200, d
 discriminator (widths 32…512) on a random-but-valid NTU-25 data set::
 
     python -m bench.train_step --config ntu2p --batch 64 [--iterations 5] [--warmup 1]
-        [--bf16] [--compile] [--device auto|cpu|cuda] [--threads N]
+        [--kernels reference|fast] [--precision auto|fp32|bf16] [--device auto|cpu|cuda]
+        [--threads N]
 
 Progress goes to stderr; the last line of stdout is one JSON object (``ms_per_iter`` is the
 median over the measured iterations).
@@ -33,6 +34,8 @@ from bench.common import (
     summary,
     timed_ms,
 )
+from core.hardware import PRECISIONS
+from core.models.kernels import KERNELS
 from core.training import Trainer, TrainingConfig, resolve_device
 
 
@@ -44,12 +47,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--batch", type=int, default=64, help="global batch size")
     parser.add_argument("--iterations", type=int, default=5, help="measured iterations")
     parser.add_argument("--warmup", type=int, default=1, help="unmeasured iterations first")
-    parser.add_argument("--bf16", action="store_true", help="bfloat16 autocast")
-    parser.add_argument(
-        "--compile",
-        action="store_true",
-        help="torch.compile the generator and some D kernels (in the warm-up)",
-    )
+    parser.add_argument("--kernels", choices=KERNELS, default="fast",
+                        help="kernel set (fast: the generator compiles in the warm-up)")  # fmt: skip
+    parser.add_argument("--precision", choices=PRECISIONS, default="auto")
     parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
     parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads")
     parser.add_argument("--clips-per-class", type=int, default=2)
@@ -72,8 +72,8 @@ def main(argv: list[str] | None = None) -> dict:
     config = TrainingConfig(
         iterations=args.warmup + args.iterations,
         batch_size=args.batch,
-        bf16=args.bf16,
-        compile=args.compile,
+        kernels=args.kernels,
+        precision=args.precision,
         device=str(device),
         seed=args.seed,
     )
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> dict:
         log(
             f"{bench.name}: G {g_params:,} params, D {d_params:,} params, batch {args.batch}, "
             f"{config.d_steps} D steps + 1 G step, {device}, {torch.get_num_threads()} threads"
-            f"{', bf16' if args.bf16 else ''}{', compiled generator' if args.compile else ''}"
+            f", kernels {args.kernels}, {trainer.precision.describe()}"
         )
         times = []
         for i in range(args.warmup + args.iterations):
@@ -110,8 +110,8 @@ def main(argv: list[str] | None = None) -> dict:
         "warmup": args.warmup,
         "g_params": g_params,
         "d_params": d_params,
-        "bf16": args.bf16,
-        "compile": args.compile,
+        "kernels": args.kernels,
+        "precision": trainer.precision.to_dict(),
         "d_filter_norm": config.d_filter_norm,
         "allocator": ALLOCATOR,
         **machine_facts(device),

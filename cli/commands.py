@@ -16,9 +16,11 @@ from cli.convert import add_convert_subcommand
 from cli.evaluation import add_evaluation_subcommands
 from cli.prepare import add_prepare_subcommand
 from core.checkpoint import CheckpointError
+from core.hardware import PRECISIONS
+from core.models.kernels import KERNELS
 from core.motion import MotionFileError
 from core.prior import LengthScaleSpectrum
-from core.sampling import MotionSampler
+from core.sampling import MotionSampler, SampleRequest
 
 USAGE_ERROR = 2
 
@@ -32,8 +34,12 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--checkpoint", default="default", help="'default' or a model .safetensors")
     s.add_argument("--action", required=True, help="action name (see 'actions')")
     s.add_argument("--persons", type=int, default=None, help="number of persons (default 1)")
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--length-scales", type=float, nargs=3, metavar=("MIN", "MAX", "MULT"))
+    s.add_argument("--seed", type=int, default=0, help="0..2^31-1")
+    scales = s.add_mutually_exclusive_group()
+    scales.add_argument("--length-scales", type=float, nargs=3, metavar=("MIN", "MAX", "MULT"),
+                        help="a GP length-scale spectrum (default: the model's own)")  # fmt: skip
+    scales.add_argument("--length-scale", type=float, metavar="L",
+                        help="one GP length-scale for every latent channel")  # fmt: skip
     s.add_argument("--frames", type=int, default=None)
     s.add_argument("--out", required=True, help="output .npz")
     s.set_defaults(func=cmd_sample)
@@ -51,12 +57,22 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--log-every", type=int, default=10)
     t.add_argument("--sqrt-class-sampling", action="store_true")
     t.add_argument("--no-person-permutation", action="store_true")
-    t.add_argument("--bf16", action="store_true", help="bfloat16 autocast")
     t.add_argument(
-        "--compile",
-        action="store_true",
-        help="torch.compile the generator and some D kernels (~1 min first)",
+        "--kernels",
+        choices=KERNELS,
+        default=None,
+        help="'fast' (default: core/models/kernels, generator compiled, ~1 min first) or "
+        "'reference' (the model files' standard operations); --resume keeps the run's own",
     )
+    t.add_argument(
+        "--precision",
+        choices=PRECISIONS,
+        default=None,
+        help="'auto' (default: bf16 where the CPU/GPU runs it natively, else fp32), 'fp32' "
+        "or 'bf16'; --resume keeps the run's own",
+    )
+    t.add_argument("--bf16", action="store_true", help="deprecated: --precision bf16")
+    t.add_argument("--compile", action="store_true", help="deprecated: --kernels fast")
     t.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:1 ...")
     t.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     t.add_argument(
@@ -75,6 +91,7 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     ablation.add_argument("--prior", default="gp", choices=("gp", "gaussian"))
     ablation.add_argument("--single-length-scale", type=float, default=None, metavar="L")
     t.set_defaults(func=cmd_train)
+    t.error = _one_line_error(t)  # type: ignore[method-assign]
 
     a = sub.add_parser("actions", help="list the actions a checkpoint knows")
     a.add_argument("--checkpoint", default="default")
@@ -84,6 +101,16 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     add_convert_subcommand(sub)
     add_evaluation_subcommands(sub)
     add_prepare_subcommand(sub)
+
+
+def _one_line_error(parser: argparse.ArgumentParser):
+    """``parser.error`` as one line on stderr, exit status 2 (no usage block)."""
+
+    def error(message: str):
+        print(f"{parser.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(USAGE_ERROR)
+
+    return error
 
 
 def run_subcommand(args: argparse.Namespace) -> int:
@@ -107,9 +134,15 @@ def cmd_sample(args: argparse.Namespace) -> int:
     if out.suffix != ".npz":
         raise UsageError(f"{out}: output must be a .npz file")
     _check_writable(out)
-    spectrum = LengthScaleSpectrum(*args.length_scales) if args.length_scales else None
+    if args.length_scales:
+        length_scales = LengthScaleSpectrum(*args.length_scales)
+    else:
+        length_scales = args.length_scale
+    request = SampleRequest(
+        args.action, (args.seed,), length_scales, frames=args.frames, persons=args.persons
+    )
     sampler = MotionSampler.from_spec(args.checkpoint, args.persons)
-    motion = sampler.sample(args.action, args.seed, spectrum, args.frames, args.persons)
+    (motion,) = sampler.serve(request)
     motion.save_npz(out)
     print(f"wrote {out}: {motion.num_persons} person(s), {motion.num_frames} frames, "
           f"action {motion.action}, seed {motion.seed}")  # fmt: skip
@@ -159,10 +192,14 @@ def cmd_train(args: argparse.Namespace) -> int:
             torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", "0")))
     try:
         dataset = load_dataset(args.data, args.persons, seed=0)
-        filter_norm = args.d_filter_norm
-        if filter_norm is None:
-            saved = _run_info(out) if args.resume else {}
-            filter_norm = saved_training_settings(saved)["d_filter_norm"] if saved else None
+        info = _run_info(out) if args.resume else {}
+        saved = saved_training_settings(info) if info else {}  # the run's own choices
+        filter_norm = args.d_filter_norm or saved.get("d_filter_norm")
+        for flag, use in (("--bf16", "--precision bf16"), ("--compile", "--kernels fast")):
+            if getattr(args, flag[2:]):
+                print(f"warning: {flag} is deprecated, use {use}", file=sys.stderr)
+        kernels = args.kernels or ("fast" if args.compile else saved.get("kernels", "fast"))
+        precision = args.precision or ("bf16" if args.bf16 else saved.get("precision", "auto"))
         config = TrainingConfig(
             iterations=args.iterations if args.iterations is not None else 20000,
             batch_size=args.batch_size,
@@ -172,8 +209,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             log_every=args.log_every,
             sqrt_class_sampling=args.sqrt_class_sampling,
             permute_persons=not args.no_person_permutation,
-            bf16=args.bf16,
-            compile=args.compile,
+            precision=precision,
+            kernels=kernels,
             device=args.device,
             prior=args.prior,
             single_length_scale=args.single_length_scale,
@@ -190,6 +227,10 @@ def cmd_train(args: argparse.Namespace) -> int:
             shared_latent=not args.unshared_latent,
         )
         trainer = Trainer(dataset, out, config, generator_config)
+        if trainer.rank == 0:
+            print(f"kernels {config.kernels}, {trainer.precision.describe()}", file=sys.stderr)
+            if trainer.precision.warning:
+                print(f"warning: {trainer.precision.warning}", file=sys.stderr)
         if args.resume:
             trainer.resume()
         show = trainer.rank == 0

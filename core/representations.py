@@ -22,7 +22,6 @@ __all__ = [
     "LIMB_EPS",
     "LimbRepresentation",
     "bone_lengths",
-    "forward_kinematics",  # lives in core.geometry; kept here for the callers of this module
     "joints_to_limbs",
     "limbs_to_joints",
     "rest_offsets_from_joints",

@@ -1,21 +1,29 @@
-"""Sampling from a trained generator: action name + seed (+ length-scales) → `Motion`.
+"""Sampling from a trained generator: one `SampleRequest` → `Motion` clips.
 
-`MotionSampler` wraps a generator with the metadata needed to turn its output back into
-joint positions. The same seed, length-scales and model give the same motion bit for bit:
-each sample's latent comes from its own ``torch.Generator`` seeded with the sample's seed.
+`SampleRequest` says what to draw (action, persons, seeds or a grid, length-scales, frames,
+an interpolation to other seeds); `MotionSampler.serve` draws it. Every front-end (the app's
+tabs, ``main.py sample``/``montage``/``render``, the benchmarks) goes through that pair, so
+the default length-scales (`MotionSampler.default_length_scales`: the model's own training
+setting) and the validation live here only. The same request and model give the same motion
+bit for bit: each sample's latent comes from its own ``torch.Generator`` seeded with its seed,
+and a request's thread count depends only on its size (`sampling_threads`).
 """
 
 from __future__ import annotations
 
+import math
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
-from torch.nn.utils import parametrize
 
 from core.checkpoint import CheckpointError, load_model_files
-from core.models.generator import ActFormerGenerator, GeneratorConfig, SelfAttention
+from core.models.generator import ActFormerGenerator, GeneratorConfig
+from core.models.kernels import prepare_for_sampling
 from core.motion import Motion
 from core.prior import GaussianProcessPrior, LengthScaleSpectrum
 from core.representations import (
@@ -29,8 +37,146 @@ RESOURCES = Path(__file__).resolve().parent.parent / "resources"
 DEFAULT_MODELS = {p: RESOURCES / f"actformer_synthetic_{p}p.safetensors" for p in (1, 2, 3, 4, 5)}
 
 
+MAX_SEED = 2**31 - 1
+# Requests of at most this many samples run on one intra-op thread (see `sampling_threads`).
+SMALL_REQUEST_SAMPLES = 8
+
+LengthScales = LengthScaleSpectrum | float | None
+
+
 class SamplingError(ValueError):
     """A request the model cannot serve (unknown action, person count, length-scales...)."""
+
+
+def check_seed(seed: int, name: str = "seed") -> int:
+    """``seed`` as an int in 0..2^31-1; raises `SamplingError` naming the field otherwise."""
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise SamplingError(f"{name} must be an integer, got {seed!r}")
+    if not 0 <= int(seed) <= MAX_SEED:
+        raise SamplingError(f"{name} must be between 0 and {MAX_SEED}, got {seed}")
+    return int(seed)
+
+
+def grid_seeds(seed: int, count: int) -> tuple[int, ...]:
+    """The seeds of a grid of ``count`` samples: ``seed, seed + 1, ..., seed + count - 1``."""
+    if count < 1:
+        raise SamplingError(f"a grid needs at least one sample, got {count}")
+    check_seed(seed)
+    return tuple(check_seed(seed + i, f"grid seed (seed + {i})") for i in range(count))
+
+
+@dataclass(frozen=True)
+class Interpolation:
+    """Blend sample i's latent with the latent of seed ``seed_b + i`` by ``blend``
+    (0 = the sample's own seed, 1 = seed B), see `blend_latents`."""
+
+    seed_b: int
+    blend: float
+
+    def __post_init__(self) -> None:
+        check_seed(self.seed_b, "seed B")
+        if not 0.0 <= self.blend <= 1.0:
+            raise SamplingError(f"blend must be between 0 and 1, got {self.blend}")
+
+
+@dataclass(frozen=True)
+class SampleRequest:
+    """What one `MotionSampler.serve` call draws: one clip per seed.
+
+    Args:
+        action: class name or index.
+        seeds: one sample per seed, each in 0..2^31-1 (`SampleRequest.grid` for k seeds
+            from a base seed).
+        length_scales: a `LengthScaleSpectrum`, one length-scale for every channel (a
+            float), or None: the model's own (`MotionSampler.default_length_scales`).
+        frames: clip length, 1..the model's window; None: the whole window.
+        persons: must match the model's persons; None: the model's.
+        interpolation: blend each latent with the latent of another seed.
+
+    The fields are checked here on construction; what depends on the model (the action,
+    frames and persons it allows) is checked by `MotionSampler.check`. Both raise
+    `SamplingError` (a ValueError) naming the field.
+    """
+
+    action: str | int
+    seeds: tuple[int, ...] = (0,)
+    length_scales: LengthScales = None
+    frames: int | None = None
+    persons: int | None = None
+    interpolation: Interpolation | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "seeds", tuple(self.seeds))
+        if not self.seeds:
+            raise SamplingError("a request needs at least one seed")
+        for seed in self.seeds:
+            check_seed(seed)
+        for name in ("frames", "persons"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or int(value) != value or value < 1):
+                raise SamplingError(f"{name} must be a positive integer, got {value!r}")
+        scales = self.length_scales
+        if isinstance(scales, LengthScaleSpectrum):
+            try:
+                scales.values(2)
+            except ValueError as exc:
+                raise SamplingError(f"invalid length-scales: {exc}") from None
+        elif scales is not None:
+            if isinstance(scales, bool) or not isinstance(scales, int | float | np.floating):
+                raise SamplingError(
+                    f"length-scales must be a LengthScaleSpectrum, one number or None, "
+                    f"got {scales!r}"
+                )
+            if not math.isfinite(scales) or scales <= 0:
+                raise SamplingError(f"a length-scale must be a positive number, got {scales}")
+
+    @classmethod
+    def grid(cls, action: str | int, seed: int, count: int = 1, **fields) -> SampleRequest:
+        """``count`` samples with seeds ``seed .. seed + count - 1`` (`grid_seeds`)."""
+        return cls(action, grid_seeds(seed, count), **fields)
+
+    @property
+    def seeds_b(self) -> tuple[int, ...] | None:
+        """The seeds blended in (``seed_b + i`` for sample i), or None."""
+        if self.interpolation is None:
+            return None
+        return grid_seeds(self.interpolation.seed_b, len(self.seeds))
+
+
+def blend_latents(z_a: torch.Tensor, z_b: torch.Tensor, a: float) -> torch.Tensor:
+    """``((1 - a) z_A + a z_B) / sqrt((1 - a)^2 + a^2)``: a straight line between two prior
+    draws, rescaled so that the blend of two independent unit-variance draws has unit
+    variance again (a = 0 gives z_A, a = 1 gives z_B exactly)."""
+    return ((1.0 - a) * z_a + a * z_b) / math.sqrt((1.0 - a) ** 2 + a**2)
+
+
+def request_threads(samples: int) -> int | None:
+    """Intra-op threads for a request of ``samples`` clips: 1 for small (interactive)
+    requests, None (torch's current setting) for larger ones."""
+    return 1 if samples <= SMALL_REQUEST_SAMPLES else None
+
+
+@contextmanager
+def sampling_threads(threads: int | None) -> Iterator[None]:
+    """Run the block with ``threads`` torch intra-op threads on the calling thread, then
+    restore the previous count (None: leave it).
+
+    One clip at batch 1 is too small to split: a second thread mostly waits for a busy core
+    (figures in docs/performance.md). With torch's OpenMP backend the count is per thread
+    once a thread has run a parallel operation, so this limits the sampling thread only: a
+    training thread of the same process that already runs keeps its own count. Only a thread
+    whose *first* parallel operation falls inside the block would start from ``threads``,
+    since `torch.set_num_threads` also sets the default that new threads copy.
+    """
+    previous = torch.get_num_threads()
+    if threads is None or threads == previous:
+        yield
+        return
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
 
 
 def default_model_path(persons: int) -> Path:
@@ -48,28 +194,26 @@ def available_default_persons() -> list[int]:
 
 
 def bake_spectral_norm(module: torch.nn.Module) -> torch.nn.Module:
-    """Replace spectral-norm parametrisations by their current (normalised) weights, in place.
-
-    For inference only: the output is unchanged and no per-call normalisation is computed.
-    Attention layers then precompute their fused q/k/v projections (`SelfAttention.freeze`).
-    """
-    module.eval()
-    for sub in module.modules():
-        if parametrize.is_parametrized(sub, "weight"):
-            parametrize.remove_parametrizations(sub, "weight", leave_parametrized=True)
-    for sub in module.modules():
-        if isinstance(sub, SelfAttention):
-            sub.freeze()
-    return module
+    """`prepare_for_sampling` on the fast kernels: spectral norms baked in, q/k/v fused."""
+    return prepare_for_sampling(module, "fast")
 
 
 class MotionSampler:
     """A loaded generator plus what is needed to produce `Motion` clips from it."""
 
-    def __init__(self, generator: ActFormerGenerator, info: dict, source: str = "") -> None:
+    def __init__(
+        self,
+        generator: ActFormerGenerator,
+        info: dict,
+        source: str = "",
+        threads: int | None = None,
+    ) -> None:
+        """``threads``: intra-op threads for every request; None: `request_threads` (one
+        thread for small requests, torch's setting for large ones)."""
         self.generator = bake_spectral_norm(generator).eval()
         self.info = info
         self.source = source
+        self.threads = threads
         self.class_names: tuple[str, ...] = tuple(info["class_names"])
         skeleton = Skeleton.from_dict(info["skeleton"])
         self.skeleton = BUILTIN_SKELETONS.get(skeleton.name, skeleton)
@@ -139,17 +283,37 @@ class MotionSampler:
                 f"choose a model trained for {persons}"
             )
 
-    def prior(self, length_scales=None, frames: int | None = None) -> GaussianProcessPrior:
-        """The latent prior; without ``length_scales``, the one the model was trained with."""
-        training = self.info.get("training", {})
+    @property
+    def default_length_scales(self) -> LengthScaleSpectrum:
+        """The spectrum a request without length-scales gets: the model's training setting
+        (one length-scale L for a single-length-scale model, as the spectrum L..L; else the
+        default spectrum). The only place this default is decided."""
+        single = self.info.get("training", {}).get("single_length_scale")
+        if single is not None:
+            return LengthScaleSpectrum(float(single), float(single), 1.0)
+        return LengthScaleSpectrum.default(self.config.latent_channels)
+
+    def length_scale_spectrum(self, length_scales: LengthScales) -> LengthScaleSpectrum:
+        """A request's length-scales as a spectrum (None: `default_length_scales`)."""
         if length_scales is None:
-            length_scales = training.get("single_length_scale")
+            return self.default_length_scales
+        if isinstance(length_scales, LengthScaleSpectrum):
+            return length_scales
+        return LengthScaleSpectrum(float(length_scales), float(length_scales), 1.0)
+
+    def prior(self, length_scales=None, frames: int | None = None) -> GaussianProcessPrior:
+        """The latent prior; without ``length_scales``, the one the model was trained with.
+
+        ``length_scales`` may also be per-channel values (``(C0,)``), as the prior takes them.
+        """
+        if length_scales is None or isinstance(length_scales, int | float):
+            length_scales = self.length_scale_spectrum(length_scales)
         try:
             return GaussianProcessPrior(
                 frames or self.config.frames,
                 self.config.latent_channels,
                 length_scales,
-                kind=training.get("prior", "gp"),
+                kind=self.info.get("training", {}).get("prior", "gp"),
             )
         except ValueError as exc:
             raise SamplingError(f"invalid length-scales: {exc}") from None
@@ -163,6 +327,20 @@ class MotionSampler:
         draws = [prior.sample(1, torch.Generator().manual_seed(int(s)), persons) for s in seeds]
         return torch.cat(draws)
 
+    def check(self, request: SampleRequest) -> int:
+        """Check ``request`` against this model (action, persons, frames); returns the class
+        index. Raises `SamplingError` saying what the model allows."""
+        self.check_persons(request.persons)
+        if request.frames is not None and request.frames > self.config.frames:
+            raise SamplingError(
+                f"frames must be between 1 and {self.config.frames}, got {request.frames}"
+            )
+        return self.action_index(request.action)
+
+    def threads_for(self, request: SampleRequest) -> int | None:
+        """The intra-op thread count ``request`` runs with (see `sampling_threads`)."""
+        return self.threads if self.threads is not None else request_threads(len(request.seeds))
+
     @torch.inference_mode()
     def decode(self, z: torch.Tensor, labels: torch.Tensor) -> np.ndarray:
         """Generator output → joints ``(n, P, T, J, 3)`` float32, feet on the ground."""
@@ -174,34 +352,48 @@ class MotionSampler:
         joints[..., 1] -= joints[..., 1].amin(dim=(1, 2, 3), keepdim=True)
         return joints.numpy().astype(np.float32)
 
+    def serve(self, request: SampleRequest) -> list[Motion]:
+        """The request's clips, one `Motion` per seed: joints ``(P, frames, J, 3)``.
+
+        Latents are drawn for the model's whole window and the clips cut to ``frames``, so a
+        shorter clip is the start of the longer one. Interpolated clips carry ``seed_b`` and
+        ``blend`` in their metadata.
+        """
+        index = self.check(request)
+        spectrum = self.length_scale_spectrum(request.length_scales)
+        with sampling_threads(self.threads_for(request)):
+            z = self.latents(list(request.seeds), spectrum, self.config.frames)
+            metadata = [{} for _ in request.seeds]
+            if request.interpolation is not None:
+                seeds_b, blend = request.seeds_b, request.interpolation.blend
+                z_b = self.latents(list(seeds_b), spectrum, self.config.frames)
+                z = blend_latents(z, z_b, blend)
+                metadata = [{"seed_b": b, "blend": blend} for b in seeds_b]
+            labels = torch.full((len(request.seeds),), index, dtype=torch.int64)
+            joints = self.decode(z, labels)[:, :, : request.frames or self.config.frames]
+        return [
+            Motion(j, self.skeleton, self.fps, self.class_names[index], int(s), metadata=m)
+            for j, s, m in zip(joints, request.seeds, metadata, strict=True)
+        ]
+
     def sample(
         self,
         action: str | int,
         seed: int = 0,
-        length_scales: LengthScaleSpectrum | None = None,
+        length_scales: LengthScales = None,
         frames: int | None = None,
         persons: int | None = None,
     ) -> Motion:
-        """One clip of ``action`` drawn with ``seed``."""
-        return self.sample_many(action, [seed], length_scales, frames, persons)[0]
+        """One clip of ``action`` drawn with ``seed`` (`serve` of a one-seed request)."""
+        return self.serve(SampleRequest(action, (seed,), length_scales, frames, persons))[0]
 
     def sample_many(
         self,
         action: str | int,
         seeds: list[int],
-        length_scales: LengthScaleSpectrum | None = None,
+        length_scales: LengthScales = None,
         frames: int | None = None,
         persons: int | None = None,
     ) -> list[Motion]:
-        self.check_persons(persons)
-        if frames is not None and not 1 <= frames <= self.config.frames:
-            raise SamplingError(f"frames must be between 1 and {self.config.frames}, got {frames}")
-        index = self.action_index(action)
-        z = self.latents(seeds, length_scales, self.config.frames)
-        joints = self.decode(z, torch.full((len(seeds),), index, dtype=torch.int64))
-        if frames is not None:
-            joints = joints[:, :, :frames]
-        return [
-            Motion(j, self.skeleton, self.fps, self.class_names[index], int(s))
-            for j, s in zip(joints, seeds, strict=True)
-        ]
+        """One clip of ``action`` per seed (`serve` of a request with these seeds)."""
+        return self.serve(SampleRequest(action, tuple(seeds), length_scales, frames, persons))

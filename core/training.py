@@ -38,8 +38,15 @@ from core.checkpoint import (
 )
 from core.data.dataset import MotionDataset
 from core.data.windows import WindowSampler
-from core.models.discriminator import DiscriminatorConfig, GraphDiscriminator
-from core.models.generator import ActFormerGenerator, GeneratorConfig
+from core.hardware import PRECISIONS, PrecisionChoice, resolve_precision
+from core.models.discriminator import DiscriminatorConfig
+from core.models.generator import GeneratorConfig
+from core.models.kernels import (
+    build_discriminator,
+    build_generator,
+    check_kernels,
+    compiled_for_training,
+)
 from core.prior import GaussianProcessPrior
 
 LossKind = Literal["hinge", "wgan-gp"]
@@ -64,16 +71,18 @@ class TrainingConfig:
     log_every: int = 10
     sqrt_class_sampling: bool = False
     permute_persons: bool = True
-    bf16: bool = False
+    # "fp32", "bf16" (autocast), or "auto": bf16 where the device runs it natively, else
+    # fp32 (core.hardware). The front-ends default to "auto", this class to the portable fp32
+    precision: str = "fp32"
     device: str = "auto"
     prior: str = "gp"  # or "gaussian" (ablation)
     single_length_scale: float | None = None  # one length-scale for all channels (ablation)
     # spectral norm of D's per-joint filters: "per-joint" or "stack" (docs/training.md)
     d_filter_norm: str = "per-joint"
-    # torch.compile the generator, and the joint mixing of D's finest layer under the hinge
-    # loss (the rest of D stays eager: compiled, it is slower on the CPU;
-    # docs/performance.md). The same computation, after about a minute of compilation.
-    compile: bool = False
+    # "reference": the model files' standard operations; "fast": core.models.kernels, with
+    # the generator compiled (about a minute at the first iteration). The same computation;
+    # the front-ends default to "fast"
+    kernels: str = "reference"
 
     def __post_init__(self) -> None:
         self.betas = tuple(float(b) for b in self.betas)  # YAML/JSON ints break Adam
@@ -81,6 +90,11 @@ class TrainingConfig:
             raise ValueError(f"loss must be 'hinge' or 'wgan-gp', got {self.loss!r}")
         if self.batch_size < 1 or self.d_steps < 1 or self.iterations < 0:
             raise ValueError("batch_size and d_steps must be ≥ 1, iterations ≥ 0")
+        if self.precision not in PRECISIONS:
+            raise ValueError(
+                f"precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}"
+            )
+        check_kernels(self.kernels)
         if self.d_filter_norm not in ("per-joint", "stack"):
             raise ValueError(
                 f"d_filter_norm must be 'per-joint' or 'stack', got {self.d_filter_norm!r}"
@@ -91,15 +105,21 @@ class TrainingConfig:
 LEGACY_FILTER_NORM = "stack"
 
 
+# Runs saved before `kernels` existed trained on what is now the fast set.
+LEGACY_KERNELS = "fast"
+
+
 def saved_training_settings(run_info: dict) -> dict:
     """The `TrainingConfig` fields a run folder's ``run.json`` records (unknown keys
-    dropped; a run from before the filter-norm option gets `LEGACY_FILTER_NORM`)."""
-    fields = {
-        k: v
-        for k, v in run_info.get("training", {}).items()
-        if k in TrainingConfig.__dataclass_fields__
-    }
+    dropped). Older runs: no filter norm → `LEGACY_FILTER_NORM`; ``"bf16": true/false`` →
+    ``precision`` ``"bf16"``/``"fp32"``; no kernels → `LEGACY_KERNELS`."""
+    training = run_info.get("training", {})
+    fields = {k: v for k, v in training.items() if k in TrainingConfig.__dataclass_fields__}
     fields.setdefault("d_filter_norm", LEGACY_FILTER_NORM)
+    if "precision" not in fields and "bf16" in training:
+        fields["precision"] = "bf16" if training["bf16"] else "fp32"
+    if training:
+        fields.setdefault("kernels", LEGACY_KERNELS)
     return fields
 
 
@@ -191,8 +211,12 @@ class Trainer:
             filter_norm=config.d_filter_norm,
             **({"widths": discriminator_widths} if discriminator_widths else {}),
         )
-        self.generator = ActFormerGenerator(self.g_config).to(self.device)
-        self.discriminator = GraphDiscriminator(self.d_config).to(self.device)
+        self.precision: PrecisionChoice = resolve_precision(config.precision, self.device)
+        self.generator = build_generator(self.g_config, config.kernels).to(self.device)
+        # the gradient penalty differentiates D's gradients: the fast set keeps what can
+        self.discriminator = build_discriminator(
+            self.d_config, config.kernels, double_backward=config.loss == "wgan-gp"
+        ).to(self.device)
         # the fused kernel is the same update as the default loop, several times faster
         fused = self.device.type in ("cpu", "cuda")
         self.g_opt = torch.optim.Adam(
@@ -218,17 +242,13 @@ class Trainer:
         self.iteration = 0
         self._stop = False
         # _g_fakes makes the discriminator steps' fakes, _g_train runs the generator step
-        self._g_fakes = self._compiled(self.generator)
-        # the gradient penalty differentiates D's gradients: that keeps the dense mixing
-        self.discriminator.use_compiled_kernels(config.compile and config.loss == "hinge")
+        self._g_fakes = compiled_for_training(self.generator)
         self._g_train, self._d_train = self._g_fakes, self.discriminator
         if self.world > 1:
             ids = [self.device.index] if self.device.type == "cuda" else None
-            self._g_train = self._compiled(DistributedDataParallel(self.generator, device_ids=ids))
+            ddp = DistributedDataParallel(self.generator, device_ids=ids)
+            self._g_train = compiled_for_training(ddp)
             self._d_train = DistributedDataParallel(self.discriminator, device_ids=ids)
-
-    def _compiled(self, module: torch.nn.Module) -> torch.nn.Module:
-        return torch.compile(module, dynamic=False) if self.config.compile else module
 
     def _check_compatible(self) -> None:
         ds, g = self.dataset, self.g_config
@@ -250,7 +270,7 @@ class Trainer:
     # --- one iteration ---------------------------------------------------------------
 
     def _autocast(self):
-        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.bf16)
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.precision.bf16)
 
     def _my_slice(self, t: torch.Tensor) -> torch.Tensor:
         b = t.shape[0] // self.world
@@ -387,7 +407,7 @@ class Trainer:
             bone_lengths=ds.bone_lengths.tolist(),
             generator=self.g_config.to_dict(),
             discriminator=self.d_config.to_dict(),
-            training=asdict(self.config),
+            training={**asdict(self.config), "resolved_precision": self.precision.to_dict()},
             # scalar facts (clip name lists and per-clip tensors stay in the dataset)
             extra={
                 k: v

@@ -66,6 +66,7 @@ def panel(qtbot, tmp_path, factory):
     widget.batch_spin.setValue(4)
     widget.checkpoint_spin.setValue(100_000)
     widget.persons_box.setCurrentIndex(widget.persons_box.findData(2))
+    widget.kernels_box.setCurrentIndex(widget.kernels_box.findData("reference"))  # no compiling
     widget.show()
     yield widget
     controller.stop_and_wait(WAIT_MS)
@@ -217,6 +218,20 @@ def test_a_folder_that_is_no_cache_is_refused(panel, tmp_path) -> None:
     assert panel.request().data == str(cache) and panel.request().persons == 3
 
 
+def test_kernels_and_precision_go_to_new_runs_only(panel) -> None:
+    assert [panel.kernels_box.itemData(i) for i in range(panel.kernels_box.count())] == [
+        "reference",
+        "fast",
+    ]
+    assert panel.precision_box.currentData() == "auto"
+    panel.precision_box.setCurrentIndex(panel.precision_box.findData("fp32"))
+    request = panel.request()
+    assert request.options == {"kernels": "reference", "precision": "fp32"}
+    config = request.training_config()
+    assert (config.kernels, config.precision) == ("reference", "fp32")
+    assert panel.request(resume=True).options == {}  # a resumed run keeps its own
+
+
 def test_rate_eta_and_durations() -> None:
     assert rate_and_eta([(0.0, 0)], 100) == (None, None)
     rate, eta = rate_and_eta([(0.0, 10), (2.0, 30)], 130)
@@ -242,6 +257,7 @@ def test_closing_the_window_during_training(qtbot, tmp_path, factory) -> None:
     panel.persons_box.setCurrentIndex(panel.persons_box.findData(2))
     panel.batch_spin.setValue(4)
     panel.iterations_spin.setValue(100_000)
+    panel.kernels_box.setCurrentIndex(panel.kernels_box.findData("reference"))  # no compiling
     panel.start_button.click()
     qtbot.waitUntil(lambda: window.training_controller.last_iteration >= 2, timeout=WAIT_MS)
 

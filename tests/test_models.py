@@ -6,16 +6,8 @@ from core.models.discriminator import (
     DiscriminatorConfig,
     GraphDiscriminator,
     GraphTemporalConv,
-    gather_tables,
-    gathered_mixing,
-    temporal_windows,
 )
-from core.models.generator import (
-    ActFormerGenerator,
-    GeneratorConfig,
-    SelfAttention,
-    written_attention,
-)
+from core.models.generator import ActFormerGenerator, GeneratorConfig, SelfAttention
 from core.skeleton import NTU25
 
 
@@ -61,33 +53,6 @@ def test_self_attention_matches_per_head_formula_values_and_gradients(tokens):
         low = attn(x)
     assert low.dtype == torch.bfloat16
     torch.testing.assert_close(low.float(), want.detach(), atol=0.05, rtol=0.05)
-
-
-@pytest.mark.parametrize("tokens", [2, 61])  # compiled `short_attention`, `written_attention`
-def test_compiled_attention_matches_per_head_formula_values_and_gradients(tokens):
-    torch.manual_seed(0)
-    attn = SelfAttention(GeneratorConfig(num_classes=3, width=40, heads=4)).eval()
-    compiled = torch.compile(attn, dynamic=False)
-    x = torch.randn(6, tokens, 40, requires_grad=True)
-    got, want = compiled(x), _reference_attention(attn, x)
-    torch.testing.assert_close(got, want, atol=1e-5, rtol=1e-5)
-    grads = [torch.autograd.grad(y.square().sum(), x)[0] for y in (got, want)]
-    torch.testing.assert_close(*grads, atol=1e-4, rtol=1e-4)
-    with torch.no_grad():
-        torch.testing.assert_close(compiled(x), want.detach(), atol=1e-5, rtol=1e-5)
-        with torch.autocast("cpu", dtype=torch.bfloat16):
-            low = compiled(x)
-    assert low.dtype == torch.bfloat16
-    torch.testing.assert_close(low.float(), want.detach(), atol=0.05, rtol=0.05)
-
-
-def test_written_attention_is_softmax_attention_for_large_scores():
-    torch.manual_seed(0)
-    q, k, v = (torch.randn(2, 3, 7, 5, dtype=torch.float64) * 30 for _ in range(3))
-    want = torch.softmax(q @ k.transpose(-1, -2) / 5**0.5, -1) @ v  # overflows without the max
-    torch.testing.assert_close(written_attention(q, k, v), want)
-    q.requires_grad_(True)
-    assert torch.autograd.gradcheck(lambda t: written_attention(t, k, v), (q,))
 
 
 def test_discriminator_parameter_count_near_reference():
@@ -170,31 +135,6 @@ def test_discriminator_sees_motion_difference():
     assert x.grad.abs().sum() > 0
 
 
-def test_frozen_attention_gives_the_same_output_and_training_drops_it():
-    from core.sampling import bake_spectral_norm
-
-    torch.manual_seed(0)
-    cfg = GeneratorConfig(num_classes=3, persons=2, width=40, heads=4, frames=8)
-    gen = ActFormerGenerator(cfg).eval()
-    z, labels = torch.randn(2, 8, cfg.latent_channels), torch.tensor([0, 2])
-    with torch.no_grad():
-        before = gen(z, labels)
-    attn = gen.tformers[0].attn
-    with pytest.raises(ValueError, match="bake the spectral norm"):
-        attn.freeze()
-    bake_spectral_norm(gen)
-    assert attn.frozen_qkv_weight is not None
-    with torch.no_grad():
-        torch.testing.assert_close(gen(z, labels), before, atol=1e-6, rtol=1e-6)
-        attn.q.weight.mul_(2)  # a frozen layer keeps its precomputed projection ...
-        frozen = gen(z, labels)
-        gen.train()  # ... until training mode drops it
-        assert attn.frozen_qkv_weight is None
-        gen.eval()
-        assert not torch.allclose(gen(z, labels), frozen)
-    assert "frozen_qkv_weight" not in "".join(gen.state_dict())
-
-
 def test_block_spectral_norm_gives_each_block_unit_spectral_norm():
     torch.manual_seed(0)
     weight = torch.randn(5 * 6, 4) * torch.arange(1, 6).repeat_interleave(6)[:, None]
@@ -258,110 +198,12 @@ def _reference_graph_conv(layer: GraphTemporalConv, x: torch.Tensor) -> torch.Te
 
 
 @pytest.mark.parametrize("kernel, stride", [(5, 1), (4, 2)])
-def test_graph_conv_methods_match_per_joint_convolutions(kernel, stride):
+def test_graph_conv_matches_per_joint_convolutions(kernel, stride):
     torch.manual_seed(0)
     mixing = torch.rand(2, 3, 4)  # K = 2 partitions, 4 joints pooled onto 3
-    mixing[torch.rand(2, 3, 4) < 0.4] = 0  # sparse, with rows of different lengths
-    mixing[1, 2] = 0  # and one empty row
-    layers = {
-        m: GraphTemporalConv(5, 6, mixing.numpy(), kernel, stride, sn=False, method=m).double()
-        for m in ("conv", "matmul", "gathered")
-    }
+    mixing[torch.rand(2, 3, 4) < 0.4] = 0
+    layer = GraphTemporalConv(5, 6, mixing.numpy(), kernel, stride, sn=False).double()
     with torch.no_grad():
-        layers["conv"].bias.normal_()
-    for method in ("matmul", "gathered"):
-        layers[method].load_state_dict(layers["conv"].state_dict())
-    layers["gathered"].method, layers["gathered"].compiled_mixing = "conv", True
-    x = torch.randn(3, 4, 5, 11, dtype=torch.float64, requires_grad=True)  # (N, V, C, T)
-    x = x * 3  # both sides of the activation's kink
-    expected = _reference_graph_conv(layers["conv"], x)
-    # (N, T, V, C) for "conv" (and "gathered"), (V, C, T, N) for "matmul"
-    layouts = {"conv": (0, 3, 1, 2), "matmul": (1, 2, 3, 0), "gathered": (0, 3, 1, 2)}
-    back = {"conv": (0, 2, 3, 1), "matmul": (3, 0, 1, 2), "gathered": (0, 2, 3, 1)}
-    grads = []
-    for name, layer in layers.items():
-        out = layer(x.permute(*layouts[name]).contiguous()).permute(*back[name])
-        torch.testing.assert_close(out, expected)
-        loss = (out.square() * torch.arange(out.numel()).view_as(out)).sum()
-        grads.append(torch.autograd.grad(loss, [x, layer.filters.weight, layer.bias]))
-    for a, b, c in zip(*grads, strict=True):
-        torch.testing.assert_close(a, b)
-        torch.testing.assert_close(c, b)
-
-
-def test_gather_tables_rebuild_the_matrix_and_gathered_mixing_is_its_product():
-    matrix = torch.tensor([[0.0, 2.0, 0.0, -1.0], [0.0, 0.0, 0.0, 0.0], [3.0, 0.0, 0.5, 0.25]])
-    index, weight = gather_tables(matrix)
-    assert index.shape == weight.shape == (3, 3)  # the longest row has 3 non-zeros
-    rebuilt = torch.zeros_like(matrix).scatter_add_(1, index, weight)
-    assert torch.equal(rebuilt, matrix)
-    y = torch.randn(7, 4, 5, dtype=torch.float64)
-    torch.testing.assert_close(gathered_mixing(y, index, weight), matrix.double() @ y)
-
-
-def test_compiled_mixing_refuses_second_derivatives():
-    torch.manual_seed(0)
-    layer = GraphTemporalConv(2, 3, torch.rand(2, 3, 4).numpy(), 3, 1, sn=False, method="conv")
-    layer.compiled_mixing = True
-    x = torch.randn(2, 6, 4, 2, requires_grad=True)  # (N, T, V, C)
-    scale = torch.randn(2, 6, 3, 3, requires_grad=True)  # stands for the layers above
-    (grad,) = torch.autograd.grad((layer(x) * scale).sum(), x, create_graph=True)
-    with pytest.raises(RuntimeError, match="once_differentiable"):
-        grad.square().sum().backward()  # what a gradient penalty does
-
-
-@pytest.mark.parametrize(
-    "frames, kernel, stride, padding", [(7, 4, 2, 1), (12, 5, 1, 2), (9, 3, 3, 0)]
-)
-def test_temporal_windows_values_and_gradients(frames, kernel, stride, padding):
-    x = torch.randn(2, 3, frames, 4, dtype=torch.float64, requires_grad=True)  # (V, C, T, N)
-    windows = temporal_windows(x, kernel, stride, padding)
-    padded = torch.nn.functional.pad(x.transpose(2, 3), (padding, padding)).transpose(2, 3)
-    t_out = (frames + 2 * padding - kernel) // stride + 1
-    for tap in range(kernel):
-        for t in range(t_out):
-            assert torch.equal(windows[:, :, tap, t], padded[:, :, stride * t + tap])
-    assert torch.autograd.gradcheck(lambda t: temporal_windows(t, kernel, stride, padding), (x,))
-
-
-def test_final_layer_norm_on_the_output_equals_the_parametrised_weight():
-    from core.models.discriminator import _weight_and_spectral_norm
-
-    torch.manual_seed(0)
-    layers = [_maybe_sn_weight(6, 9) for _ in range(2)]
-    layers[1].load_state_dict(layers[0].state_dict())
-    x = torch.randn(9, 4)
-    for _ in range(3):  # training-mode calls: both run one power-iteration step each
-        expected = layers[0].weight @ x
-        weight, sigma = _weight_and_spectral_norm(layers[1])
-        torch.testing.assert_close((weight @ x) / sigma, expected)
-        grads = [torch.autograd.grad(y.square().sum(), layer.parametrizations.weight.original)
-                 for y, layer in (((weight @ x) / sigma, layers[1]), (expected, layers[0]))]  # fmt: skip
-        torch.testing.assert_close(*[g[0] for g in grads])
-    for key, value in layers[0].state_dict().items():
-        torch.testing.assert_close(layers[1].state_dict()[key], value)
-
-
-def _maybe_sn_weight(rows, cols):
-    from core.models.discriminator import _maybe_sn, _Weight
-
-    return _maybe_sn(_Weight(rows, cols), True)
-
-
-def test_compiled_kernels_give_the_discriminator_the_same_scores_and_gradients():
-    torch.manual_seed(0)
-    cfg = DiscriminatorConfig(3, 25, list(NTU25.bones), persons=2, widths=(8, 8, 16, 16, 32))
-    disc = GraphDiscriminator(cfg).eval()  # eval: spectral norms keep their vectors
-    x = torch.randn(4, 2, 32, 25, 3, requires_grad=True)
-    labels = torch.tensor([0, 1, 2, 1])
-    results = []
-    for compiled in (False, True):
-        disc.use_compiled_kernels(compiled)
-        assert disc.layers[0].compiled_mixing == compiled and not disc.layers[1].compiled_mixing
-        scores = disc(x, labels)
-        weights = [disc.layers[0].bias, disc.layers[0].filters.parametrizations.weight.original]
-        grads = torch.autograd.grad((scores * torch.arange(1.0, 5.0)).sum(), [x, *weights])
-        results.append((scores.detach(), grads))
-    torch.testing.assert_close(results[1][0], results[0][0])
-    for a, b in zip(results[1][1], results[0][1], strict=True):
-        torch.testing.assert_close(a, b)
+        layer.bias.normal_()
+    x = torch.randn(3, 4, 5, 11, dtype=torch.float64) * 3  # (N, V, C, T), both sides of the kink
+    torch.testing.assert_close(layer(x), _reference_graph_conv(layer, x))

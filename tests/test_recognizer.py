@@ -288,9 +288,10 @@ def test_memorisation_check_tells_a_copying_generator_from_a_novel_one(split, tr
     assert novel["ratio"] > 0.5  # held-out clips are as far from training as the reference
     assert copying["real_median_m"] == novel["real_median_m"] > 0.01
     assert copying["generated_queries"] == 60
-    assert evaluate(FakeSampler(train, True), recognizer, test, per_class=4, repeats=1)[
-        "memorisation"
-    ] is None
+    assert (
+        evaluate(FakeSampler(train, True), recognizer, test, per_class=4, repeats=1)["memorisation"]
+        is None
+    )
 
 
 def test_mismatched_recognizer_is_refused_naming_both(split, trained):

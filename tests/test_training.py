@@ -18,7 +18,8 @@ from core.training import (
 
 def make_trainer(out, iterations, dataset=None, **config):
     dataset = dataset or toy_dataset()
-    settings = dict(iterations=iterations, batch_size=8, checkpoint_every=2, log_every=1, seed=3)
+    settings = dict(iterations=iterations, batch_size=8, checkpoint_every=2, log_every=1, seed=3,
+                    precision="fp32")  # fmt: skip
     settings.update(config)
     return Trainer(
         dataset,
@@ -114,7 +115,8 @@ def test_same_seed_same_weights(tmp_path):
 
 @pytest.mark.parametrize("loss", ["hinge", "wgan-gp"])
 def test_losses_and_bf16(tmp_path, loss):
-    trainer = make_trainer(tmp_path, iterations=2, loss=loss, bf16=True)
+    trainer = make_trainer(tmp_path, iterations=2, loss=loss, precision="bf16")
+    assert trainer.precision.bf16
     events = list(trainer.steps())
     assert all(torch.isfinite(torch.tensor(e.d_loss)) for e in events)
 
@@ -182,7 +184,8 @@ def test_baked_sampler_matches_trained_generator(tmp_path):
     trainer.generator.eval()
     with torch.no_grad():
         expected = trainer.generator(z, labels)
-        assert torch.allclose(sampler.generator(z, labels), expected, atol=1e-6)
+        # the sampler runs the fast kernels (fused q/k/v): equal up to float rounding
+        torch.testing.assert_close(sampler.generator(z, labels), expected, atol=1e-5, rtol=1e-5)
     assert not any("parametrizations" in k for k in sampler.generator.state_dict())
 
 
@@ -217,23 +220,24 @@ def test_run_files_keep_only_scalar_dataset_metadata(tmp_path):
     assert extra == {"source": "cache", "split": "train"}
 
 
-def test_compiled_generator_trains_like_eager(tmp_path):
-    eager = make_trainer(tmp_path / "a", iterations=2)
-    compiled = make_trainer(tmp_path / "b", iterations=2, compile=True)
-    assert compiled._g_fakes is not compiled.generator  # the compiled wrapper is used
-    mixing = [layer.compiled_mixing for layer in compiled.discriminator.layers]
-    assert mixing == [True, False, False, False]  # and the finest layer's gathered mixing
-    assert not any(layer.compiled_mixing for layer in eager.discriminator.layers)
-    penalised = make_trainer(tmp_path / "c", iterations=2, compile=True, loss="wgan-gp")
-    assert not any(layer.compiled_mixing for layer in penalised.discriminator.layers)
-    for _ in range(2):
-        a, b = eager.train_iteration(), compiled.train_iteration()
-        for key in a:
-            assert b[key] == pytest.approx(a[key], rel=1e-3, abs=1e-4), key
-    for key, value in eager.generator.state_dict().items():
-        torch.testing.assert_close(
-            compiled.generator.state_dict()[key], value, atol=1e-5, rtol=1e-4
-        )
+def test_run_json_records_kernels_and_precision_and_old_runs_resume_with_their_choice(tmp_path):
+    make_trainer(tmp_path, iterations=1, precision="fp32").run()
+    info = json.loads((tmp_path / "run.json").read_text())
+    assert info["training"]["kernels"] == "reference"
+    assert info["training"]["precision"] == "fp32"
+    assert info["training"]["resolved_precision"]["precision"] == "fp32"
+    settings = saved_training_settings(info)
+    assert settings["kernels"] == "reference" and settings["precision"] == "fp32"
+    TrainingConfig(**settings)  # the recorded resolution is not a config field
+    for old_bf16, precision in ((True, "bf16"), (False, "fp32")):  # before `precision`
+        old = {"training": {"bf16": old_bf16, "compile": True, "d_filter_norm": "per-joint"}}
+        settings = saved_training_settings(old)
+        assert settings == {"d_filter_norm": "per-joint", "precision": precision, "kernels": "fast"}
+        TrainingConfig(**settings)
+    with pytest.raises(ValueError, match="precision must be one of auto, fp32, bf16"):
+        TrainingConfig(precision="fp16")
+    with pytest.raises(ValueError, match="kernels must be one of reference, fast"):
+        TrainingConfig(kernels="quick")
 
 
 def test_fakes_per_step_equal_one_pass_with_one_power_iteration(tmp_path):

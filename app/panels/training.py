@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import pyqtgraph as pg
+import torch
 from PySide6.QtCore import Qt, QTimer, Signal
 from PySide6.QtWidgets import (
     QComboBox,
@@ -50,6 +51,8 @@ from app.training import (
     rate_and_eta,
 )
 from core.data.cache import MANIFEST, read_manifest
+from core.hardware import PRECISIONS, resolve_precision
+from core.models.kernels import KERNELS
 from core.training import Progress
 from viewers.training_plot import read_metrics
 
@@ -210,6 +213,22 @@ class TrainingPanel(QWidget):
         self.checkpoint_spin.setRange(1, 1_000_000)
         self.checkpoint_spin.setValue(500)
         self.checkpoint_spin.setToolTip("Save a checkpoint every this many iterations")
+        self.kernels_box = QComboBox(box)
+        for name in KERNELS:
+            self.kernels_box.addItem(name, name)
+        self.kernels_box.setCurrentIndex(KERNELS.index("fast"))
+        self.kernels_box.setToolTip(
+            "fast: the optimised kernels, generator compiled (about a minute at the start); "
+            "reference: the model files' plain operations. A resumed run keeps its own"
+        )
+        self.precision_box = QComboBox(box)
+        for name in PRECISIONS:
+            self.precision_box.addItem(name, name)
+        auto = resolve_precision("auto", torch.device("cpu"))
+        self.precision_box.setToolTip(
+            f"auto: bf16 where the hardware runs it natively, else fp32 (here, on the CPU: "
+            f"{auto.name}, {auto.reason}). A resumed run keeps its own"
+        )
         self.folder_edit = QLineEdit(self.settings.training_folder or _new_run_folder(), box)
         self.folder_edit.setToolTip("Run folder: metrics.jsonl, model.safetensors, checkpoints")
         self.browse_button = QPushButton("…", box)
@@ -224,6 +243,8 @@ class TrainingPanel(QWidget):
         form.addRow("Iterations", self.iterations_spin)
         form.addRow("Batch size", self.batch_spin)
         form.addRow("Checkpoint every", self.checkpoint_spin)
+        form.addRow("Kernels", self.kernels_box)
+        form.addRow("Precision", self.precision_box)
         form.addRow("Folder", folder_row)
         return box
 
@@ -288,7 +309,15 @@ class TrainingPanel(QWidget):
             batch_size=self.batch_spin.value(),
             checkpoint_every=self.checkpoint_spin.value(),
             resume=resume,
+            options={} if resume else self.training_options(),
         )
+
+    def training_options(self) -> dict:
+        """The kernels and precision chosen for a new run (a resumed run keeps its own)."""
+        return {
+            "kernels": self.kernels_box.currentData(),
+            "precision": self.precision_box.currentData(),
+        }
 
     def start(self, resume: bool = False) -> bool:
         """Start a new run (or resume the folder's); errors are reported. Returns whether

@@ -5,6 +5,7 @@ A latent sequence ``z (N, T, C0)`` is embedded per step, a class token is prepen
 ``T + 1`` tokens are shared across persons and offset by positional encodings, then ``depth``
 rounds of [I-Former over persons at each step] + [T-Former over steps of each person] mix them.
 The class token is dropped and a per-token head emits each person's pose at each step.
+Faster computations of the same map, chosen by name: `core.models.kernels`.
 """
 
 from __future__ import annotations
@@ -16,15 +17,11 @@ from typing import Literal
 import torch
 import torch.nn.functional as F
 from torch import nn
-from torch.nn.attention import SDPBackend, sdpa_kernel
-from torch.nn.utils import parametrize
 from torch.nn.utils.parametrizations import spectral_norm
 
 PositionalEncoding = Literal["factored", "independent", "sinusoidal"]
 Interaction = Literal["iformer", "concat"]
 OutputKind = Literal["limbs", "rot6d"]
-
-SHORT_SEQUENCE = 8  # attention over at most this many tokens uses `short_attention`
 
 
 @dataclass
@@ -72,26 +69,8 @@ class GeneratorConfig:
         return asdict(self)
 
 
-def affine(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
-    """``F.linear(x, weight, bias)``. Compiled for the CPU, as a matmul plus a bias add:
-    inductor fuses the add into the next element-wise kernel, while ``addmm`` first copies
-    the broadcast bias into its output, about a third of its time at these shapes
-    (``docs/performance.md``)."""
-    if torch.compiler.is_compiling() and x.device.type == "cpu":
-        y = torch.matmul(x, weight.t())
-        return y + bias.to(y.dtype)
-    return F.linear(x, weight, bias)
-
-
-class Linear(nn.Linear):
-    """`nn.Linear` computed by `affine`."""
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return affine(x, self.weight, self.bias)
-
-
 def _linear(cfg: GeneratorConfig, n_in: int, n_out: int) -> nn.Module:
-    layer = Linear(n_in, n_out)
+    layer = nn.Linear(n_in, n_out)
     nn.init.normal_(layer.weight, std=0.02)
     nn.init.zeros_(layer.bias)
     return spectral_norm(layer) if cfg.use_spectral_norm else layer
@@ -105,7 +84,8 @@ def _layer_norm(width: int) -> nn.LayerNorm:
 
 
 class SelfAttention(nn.Module):
-    """Multi-head self-attention over the second-to-last axis of ``(batch, tokens, width)``."""
+    """Multi-head self-attention over the second-to-last axis of ``(batch, tokens, width)``:
+    ``proj(softmax(q kᵀ / √d) v)`` per head, q, k, v and proj each a (spectral-normed) linear."""
 
     def __init__(self, cfg: GeneratorConfig) -> None:
         super().__init__()
@@ -114,96 +94,15 @@ class SelfAttention(nn.Module):
         self.k = _linear(cfg, cfg.width, cfg.width)
         self.v = _linear(cfg, cfg.width, cfg.width)
         self.proj = _linear(cfg, cfg.width, cfg.width)
-        # the fused q/k/v weight and bias, precomputed by `freeze` for inference
-        self.register_buffer("frozen_qkv_weight", None, persistent=False)
-        self.register_buffer("frozen_qkv_bias", None, persistent=False)
-
-    def _qkv(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """One ``(3·width, width)`` weight for the three projections (each keeps its own
-        spectral norm) and its bias."""
-        if self.frozen_qkv_weight is not None:
-            return self.frozen_qkv_weight, self.frozen_qkv_bias
-        weight = torch.cat([self.q.weight, self.k.weight, self.v.weight])
-        return weight, torch.cat([self.q.bias, self.k.bias, self.v.bias])
-
-    def freeze(self) -> None:
-        """Precompute the fused q/k/v projection once, for inference with fixed weights
-        (spectral norm already baked in). `unfreeze` or `train()` drops it."""
-        if any(parametrize.is_parametrized(m, "weight") for m in (self.q, self.k, self.v)):
-            raise ValueError("freeze() needs plain weights: bake the spectral norm first")
-        with torch.no_grad():
-            self.frozen_qkv_weight, self.frozen_qkv_bias = (t.clone() for t in self._qkv())
-
-    def unfreeze(self) -> None:
-        self.frozen_qkv_weight = self.frozen_qkv_bias = None
-
-    def train(self, mode: bool = True) -> SelfAttention:
-        if mode:
-            self.unfreeze()
-        return super().train(mode)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b, s, w = x.shape
-        weight, bias = self._qkv()
         q, k, v = (
-            t.view(b, s, self.heads, w // self.heads) for t in affine(x, weight, bias).split(w, -1)
-        )  # each (b, s, heads, w / heads)
-        if s <= SHORT_SEQUENCE:
-            y = short_attention(q, k, v)
-        else:
-            y = _time_attention(q, k, v)
-        return self.proj(y.reshape(b, s, w))
-
-
-def short_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """Softmax attention over a few tokens, in the ``(b, s, heads, d)`` layout, in float32.
-
-    For the I-Former's 2–5 persons, broadcast products beat a batched matmul: no
-    ``(b, heads, s, d)`` layout copies, and float32 element-wise work is faster than bfloat16
-    on the CPU. Returns ``(b, s, heads, d)`` in ``q``'s dtype. Under ``torch.compile`` the
-    inputs are not copied to float32: the fused kernels compute in float32 anyway, and the
-    backward keeps the smaller bfloat16 inputs (``docs/performance.md``).
-    """
-    dtype = q.dtype
-    if not torch.compiler.is_compiling():
-        q, k, v = q.float(), k.float(), v.float()
-    scores = (q[:, :, None] * k[:, None]).sum(-1, dtype=torch.float32) * (q.shape[-1] ** -0.5)
-    weights = scores.softmax(dim=2)  # (b, s_q, s_k, heads)
-    return (weights[..., None] * v[:, None]).sum(2, dtype=torch.float32).to(dtype)
-
-
-def _time_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """Attention over the time axis; ``(b, s, heads, d)`` in and out.
-
-    Other devices use `scaled_dot_product_attention` as it is. On the CPU the core runs in
-    float32: under ``torch.compile`` as `written_attention`, which inductor fuses better
-    than any SDPA kernel at these 61-step, 25-wide heads; eager, SDPA's math kernel when
-    gradients are needed (its fused kernel's backward, and every bfloat16 backward, are
-    several times slower there) and its fused kernel otherwise (``docs/performance.md``).
-    """
-    q, k, v = (t.transpose(1, 2) for t in (q, k, v))
-    dtype = q.dtype
-    if q.device.type != "cpu":
-        return F.scaled_dot_product_attention(q, k, v).transpose(1, 2)
-    if torch.compiler.is_compiling():
-        return written_attention(q.float(), k.float(), v.float()).to(dtype).transpose(1, 2)
-    if torch.is_grad_enabled():
-        with sdpa_kernel([SDPBackend.MATH]):
-            y = F.scaled_dot_product_attention(q.float(), k.float(), v.float())
-        return y.to(dtype).transpose(1, 2)
-    with sdpa_kernel([SDPBackend.FLASH_ATTENTION, SDPBackend.MATH]):
-        return F.scaled_dot_product_attention(q, k, v).transpose(1, 2)
-
-
-def written_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """``softmax(q kᵀ / √d) v`` for ``(b, heads, s, d)``, written out for inductor: the scale
-    goes on ``q`` (fused into its copy), the row maximum is subtracted inside the
-    exponential's pass, and the normalisation divides the ``(s, d)`` output rather than the
-    ``(s, s)`` weights. The maximum is a constant to autograd: the softmax does not depend
-    on it, so the gradients are the softmax's."""
-    scores = (q * q.shape[-1] ** -0.5) @ k.transpose(-1, -2)  # (b, heads, s, s)
-    weights = torch.exp(scores - scores.amax(-1, keepdim=True).detach())
-    return (weights @ v) / weights.sum(-1, keepdim=True)
+            layer(x).view(b, s, self.heads, w // self.heads).transpose(1, 2)
+            for layer in (self.q, self.k, self.v)
+        )  # each (b, heads, s, w / heads)
+        y = F.scaled_dot_product_attention(q, k, v)  # (b, heads, s, w / heads)
+        return self.proj(y.transpose(1, 2).reshape(b, s, w))
 
 
 class TransformerBlock(nn.Module):
