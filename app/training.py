@@ -109,25 +109,37 @@ def can_resume(out_dir: str | Path) -> bool:
 
 
 def default_trainer_factory(request: TrainingRequest) -> Trainer:
-    """The full model on ``request.data``; a resumed run takes its model from ``run.json``."""
+    """The full model on ``request.data``; a resumed run takes its model from ``run.json``.
+    Where no recogniser or validation split fits the data, the run trains without scores
+    and ``trainer.notes`` says why."""
     from core.data.dataset import load_dataset
     from core.models.generator import GeneratorConfig
 
     if not request.resume:
-        dataset = load_dataset(request.data, request.persons, seed=0)
-        return Trainer(dataset, request.out_dir, request.training_config())
-    info = read_run_info(request.out_dir)
-    extra = info.get("extra", {})
-    data = run_data(info, request.data)
-    dataset = load_dataset(data, int(info["persons"]), seed=int(extra.get("seed", 0)))
-    saved = saved_training_settings(info)
-    return Trainer(
-        dataset,
-        request.out_dir,
-        request.training_config(**saved),
-        GeneratorConfig(**info["generator"]),
-        tuple(info.get("discriminator", {}).get("widths", ())) or None,
-    )
+        data = request.data
+        dataset = load_dataset(data, request.persons, seed=0)
+        config, model, widths = request.training_config(), None, None
+    else:
+        info = read_run_info(request.out_dir)
+        extra = info.get("extra", {})
+        data = run_data(info, request.data)
+        dataset = load_dataset(data, int(info["persons"]), seed=int(extra.get("seed", 0)))
+        config = request.training_config(**saved_training_settings(info))
+        model = GeneratorConfig(**info["generator"])
+        widths = tuple(info.get("discriminator", {}).get("widths", ())) or None
+    validation, notes = None, []
+    if config.eval_every:
+        from core.checkpoint import CheckpointError
+        from core.validation import ValidationError, validation_for
+
+        try:
+            validation = validation_for(data, dataset)
+        except (ValidationError, CheckpointError) as exc:
+            notes.append(f"in-training evaluation is off: {exc}")
+            config = replace(config, eval_every=0, keep_best=None)
+    trainer = Trainer(dataset, request.out_dir, config, model, widths, validation=validation)
+    trainer.notes.extend(notes)
+    return trainer
 
 
 def run_data(info: dict, fallback: str) -> str:
@@ -172,6 +184,7 @@ class _Worker(QObject):
     held = Signal(int)  # paused: the worker now waits, after this iteration
     finished = Signal(int, bool)  # last iteration, whether a checkpoint exists
     failed = Signal(str)
+    note = Signal(str)  # something the user should know; the run goes on
 
     def __init__(self, factory: TrainerFactory, request: TrainingRequest) -> None:
         super().__init__()
@@ -233,6 +246,8 @@ class _Worker(QObject):
         trainer = None
         try:
             trainer = self.factory(self.request)
+            for note in getattr(trainer, "notes", ()):  # injected factories may lack them
+                self.note.emit(note)
             if self.request.resume:
                 trainer.resume()
             with QMutexLocker(self._mutex):
@@ -259,7 +274,8 @@ class TrainingController(QObject):
     models are built, ``saved(iteration)`` after a checkpoint asked for with `save_soon`,
     ``held(iteration)`` once a pause took hold (no iteration follows until `resume`),
     ``finished(iteration, checkpointed)`` when the run's thread ended (stopped, done or
-    failed), ``failed(message)``, ``status_changed(str)`` (a `TrainingStatus`).
+    failed), ``failed(message)``, ``note(message)`` (the run goes on, e.g. without scores),
+    ``status_changed(str)`` (a `TrainingStatus`).
     """
 
     progress = Signal(object)
@@ -268,6 +284,7 @@ class TrainingController(QObject):
     held = Signal(int)
     finished = Signal(int, bool)
     failed = Signal(str)
+    note = Signal(str)
     status_changed = Signal(str)
 
     def __init__(self, factory: TrainerFactory | None = None, parent: QObject | None = None):
@@ -306,6 +323,7 @@ class TrainingController(QObject):
         worker.saved.connect(self.saved)
         worker.held.connect(self.held)
         worker.failed.connect(self.failed)
+        worker.note.connect(self.note)
         worker.finished.connect(self._on_finished)
         self._thread, self._worker = thread, worker
         self._set_status(TrainingStatus.STARTING)

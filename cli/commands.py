@@ -10,6 +10,7 @@ import argparse
 import json
 import os
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from cli.convert import add_convert_subcommand
@@ -23,6 +24,9 @@ from core.prior import LengthScaleSpectrum
 from core.sampling import MotionSampler, SampleRequest
 
 USAGE_ERROR = 2
+DEFAULT_EMA_DECAY = 0.999
+DEFAULT_EVAL_EVERY = 250
+KEEP_BEST = ("fid_w", "accuracy")
 
 
 class UsageError(Exception):
@@ -75,6 +79,23 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--compile", action="store_true", help="deprecated: --kernels fast")
     t.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:1 ...")
     t.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    quality = t.add_argument_group("sampling weights and in-training evaluation")
+    quality.add_argument("--ema-decay", type=float, default=None, metavar="D",
+                         help=f"weight average of G for sampling (default {DEFAULT_EMA_DECAY}; "
+                         "0: off); --resume keeps the run's own")  # fmt: skip
+    quality.add_argument("--eval-every", type=int, default=None, metavar="N",
+                         help=f"score the sampling weights every N iterations on a validation "
+                         f"split (default {DEFAULT_EVAL_EVERY} where a recogniser fits the data, "
+                         "else off; 0: off)")  # fmt: skip
+    quality.add_argument("--eval-per-class", type=int, default=20, metavar="K",
+                         help="generated samples per class for each score (fixed latents)")  # fmt: skip
+    quality.add_argument("--keep-best", choices=KEEP_BEST, default=None,
+                         help="keep the best-scoring weights in best/model.safetensors")  # fmt: skip
+    quality.add_argument("--recognizer", default="default",
+                         help="recogniser for the scores: 'default' or a file")  # fmt: skip
+    quality.add_argument("--validation", default="auto", metavar="SPEC",
+                         help="validation split: 'auto' (synthetic: data seed 2; a cache: its "
+                         "'val' split) or a --data spec")  # fmt: skip
     t.add_argument(
         "--d-filter-norm",
         choices=("per-joint", "stack"),
@@ -200,6 +221,15 @@ def cmd_train(args: argparse.Namespace) -> int:
                 print(f"warning: {flag} is deprecated, use {use}", file=sys.stderr)
         kernels = args.kernels or ("fast" if args.compile else saved.get("kernels", "fast"))
         precision = args.precision or ("bf16" if args.bf16 else saved.get("precision", "auto"))
+        ema_decay = args.ema_decay
+        if ema_decay is None:
+            ema_decay = (
+                saved.get("ema_decay", DEFAULT_EMA_DECAY) if args.resume else DEFAULT_EMA_DECAY
+            )
+        eval_explicit = args.eval_every is not None or args.keep_best is not None
+        eval_every = args.eval_every if args.eval_every is not None else DEFAULT_EVAL_EVERY
+        if args.keep_best and not eval_every:
+            raise UsageError("--keep-best needs --eval-every > 0")
         config = TrainingConfig(
             iterations=args.iterations if args.iterations is not None else 20000,
             batch_size=args.batch_size,
@@ -211,6 +241,10 @@ def cmd_train(args: argparse.Namespace) -> int:
             permute_persons=not args.no_person_permutation,
             precision=precision,
             kernels=kernels,
+            ema_decay=ema_decay,
+            eval_every=eval_every,
+            eval_per_class=args.eval_per_class,
+            keep_best=args.keep_best,
             device=args.device,
             prior=args.prior,
             single_length_scale=args.single_length_scale,
@@ -226,7 +260,18 @@ def cmd_train(args: argparse.Namespace) -> int:
             interaction=args.interaction,
             shared_latent=not args.unshared_latent,
         )
-        trainer = Trainer(dataset, out, config, generator_config)
+        validation = None
+        if config.eval_every:
+            from core.validation import ValidationError, validation_for
+
+            try:
+                validation = validation_for(args.data, dataset, args.recognizer, args.validation)
+            except (ValidationError, CheckpointError) as exc:
+                if eval_explicit:  # asked for: a usage error
+                    raise UsageError(f"--eval-every: {exc}") from None
+                print(f"note: in-training evaluation is off: {exc}", file=sys.stderr)
+                config = replace(config, eval_every=0, keep_best=None)
+        trainer = Trainer(dataset, out, config, generator_config, validation=validation)
         if trainer.rank == 0:
             print(f"kernels {config.kernels}, {trainer.precision.describe()}", file=sys.stderr)
             if trainer.precision.warning:
@@ -242,6 +287,11 @@ def cmd_train(args: argparse.Namespace) -> int:
             last = event.iteration
             bar.set_postfix(d=f"{event.d_loss:.3f}", g=f"{event.g_loss:.3f}",
                             real=f"{event.d_real:.2f}", fake=f"{event.d_fake:.2f}")  # fmt: skip
+            if event.validation is not None and show:
+                v = event.validation
+                bar.write(f"iteration {event.iteration}: validation accuracy "
+                          f"{100 * v['val_accuracy']:.1f} %, FID_w {v['val_fid_w']:.3f}, "
+                          f"FID_m {v['val_fid_m']:.3f} ({v['eval_seconds']:.1f} s)")  # fmt: skip
         bar.update(trainer.iteration - last)
         bar.close()
         if show:

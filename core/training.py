@@ -27,7 +27,7 @@ import torch.distributed as dist
 import torch.nn.functional as F
 from torch.nn.parallel import DistributedDataParallel
 
-from core.atomic import write_text_atomic
+from core.atomic import remove_stale_temporaries, write_text_atomic
 from core.checkpoint import (
     CheckpointError,
     flatten_state,
@@ -38,9 +38,10 @@ from core.checkpoint import (
 )
 from core.data.dataset import MotionDataset
 from core.data.windows import WindowSampler
+from core.ema import WeightAverage, refresh_spectral_norms
 from core.hardware import PRECISIONS, PrecisionChoice, resolve_precision
 from core.models.discriminator import DiscriminatorConfig
-from core.models.generator import GeneratorConfig
+from core.models.generator import ActFormerGenerator, GeneratorConfig
 from core.models.kernels import (
     build_discriminator,
     build_generator,
@@ -48,9 +49,13 @@ from core.models.kernels import (
     compiled_for_training,
 )
 from core.prior import GaussianProcessPrior
+from core.recognition import TrainedRecognizer
+from core.validation import ValidationScorer, ValidationScores, check_disjoint
 
 LossKind = Literal["hinge", "wgan-gp"]
 TRAINING_STATE = "training_state.safetensors"
+BEST = "best"  # the run folder's sub-folder for the best-scoring sampling weights
+KEEP_BEST = ("fid_w", "accuracy")
 
 
 class TrainingDiverged(RuntimeError):
@@ -83,6 +88,13 @@ class TrainingConfig:
     # the generator compiled (about a minute at the first iteration). The same computation;
     # the front-ends default to "fast"
     kernels: str = "reference"
+    # weight average of G for sampling (core.ema): 0 turns it off; the front-ends choose
+    ema_decay: float = 0.0
+    ema_warmup: int = 10
+    # score the sampling weights every eval_every iterations on a validation split (0: off)
+    eval_every: int = 0
+    eval_per_class: int = 20
+    keep_best: str | None = None  # "fid_w" or "accuracy": keep best/model.safetensors
 
     def __post_init__(self) -> None:
         self.betas = tuple(float(b) for b in self.betas)  # YAML/JSON ints break Adam
@@ -95,6 +107,19 @@ class TrainingConfig:
                 f"precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}"
             )
         check_kernels(self.kernels)
+        if not 0.0 <= self.ema_decay < 1.0 or self.ema_warmup < 1:
+            raise ValueError(
+                f"ema_decay must be in [0, 1) and ema_warmup ≥ 1, got {self.ema_decay}, "
+                f"{self.ema_warmup}"
+            )
+        if self.eval_every < 0 or self.eval_per_class < 2:
+            raise ValueError("eval_every must be ≥ 0 and eval_per_class ≥ 2")
+        if self.keep_best not in (None, *KEEP_BEST):
+            raise ValueError(
+                f"keep_best must be one of {', '.join(KEEP_BEST)}, got {self.keep_best!r}"
+            )
+        if self.keep_best and not self.eval_every:
+            raise ValueError("keep_best needs eval_every > 0 (the scores it keeps the best of)")
         if self.d_filter_norm not in ("per-joint", "stack"):
             raise ValueError(
                 f"d_filter_norm must be 'per-joint' or 'stack', got {self.d_filter_norm!r}"
@@ -135,9 +160,14 @@ class Progress:
     d_fake: float
     seconds: float
     checkpointed: bool = False
+    # the validation row of this iteration (`Trainer.validate`), when one was scored
+    validation: dict | None = None
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The step's line of ``metrics.jsonl`` (validation rows are lines of their own)."""
+        d = asdict(self)
+        d.pop("validation")
+        return d
 
 
 def resolve_device(name: str) -> torch.device:
@@ -184,7 +214,10 @@ class Trainer:
         config: TrainingConfig,
         generator_config: GeneratorConfig | None = None,
         discriminator_widths: tuple[int, ...] | None = None,
+        validation: tuple[TrainedRecognizer, MotionDataset] | None = None,
     ) -> None:
+        """``validation``: a recogniser and a validation split that `validate` scores the
+        sampling weights with, every ``config.eval_every`` iterations (needs both)."""
         self.dataset, self.config = dataset, config
         self.out_dir = Path(out_dir)
         self.rank, self.world = _distributed()
@@ -241,6 +274,21 @@ class Trainer:
         self.noise = torch.Generator().manual_seed(config.seed + 2)
         self.iteration = 0
         self._stop = False
+        self.average = (
+            WeightAverage(self.generator, config.ema_decay, config.ema_warmup)
+            if config.ema_decay > 0
+            else None
+        )
+        self.scorer: ValidationScorer | None = None
+        if validation is not None and config.eval_every:
+            recognizer, split = validation
+            check_disjoint(dataset, split)
+            unshared = None if self.g_config.shared_latent else self.g_config.persons
+            self.scorer = ValidationScorer(
+                recognizer, split, self.prior, unshared, config.eval_per_class
+            )
+        self.best: dict | None = None  # the best validation row so far (keep_best)
+        self.notes: list[str] = []  # what a front-end should tell the user about this run
         # _g_fakes makes the discriminator steps' fakes, _g_train runs the generator step
         self._g_fakes = compiled_for_training(self.generator)
         self._g_train, self._d_train = self._g_fakes, self.discriminator
@@ -336,6 +384,8 @@ class Trainer:
         self.g_opt.zero_grad(set_to_none=True)
         g_loss.backward()
         self.g_opt.step()
+        if self.average is not None:
+            self.average.update(self.generator)
         self.discriminator.requires_grad_(True)
         stats = torch.stack([d_loss.detach(), g_loss.detach(), d_real.mean(), d_fake.mean()])
         if self.world > 1:
@@ -378,9 +428,11 @@ class Trainer:
             checkpointed = self.iteration % cfg.checkpoint_every == 0
             if checkpointed:
                 self.save()
-            if self.iteration % cfg.log_every == 0 or checkpointed or self.iteration == 1:
+            scored = self.scorer is not None and self.iteration % cfg.eval_every == 0
+            row = self.validate() if scored and self.rank == 0 else None
+            if self.iteration % cfg.log_every == 0 or checkpointed or scored or self.iteration == 1:
                 event = Progress(self.iteration, cfg.iterations, seconds=seconds,
-                                 checkpointed=checkpointed, **values)  # fmt: skip
+                                 checkpointed=checkpointed, validation=row, **values)  # fmt: skip
                 if self.rank == 0:
                     self._log(event)
                 if on_progress:
@@ -421,8 +473,58 @@ class Trainer:
         write_text_atomic(path, json.dumps(asdict(self.run_info()), indent=2) + "\n")
 
     def _log(self, event: Progress) -> None:
+        self._log_row(event.to_dict())
+        if event.validation is not None:
+            self._log_row(event.validation)
+
+    def _log_row(self, row: dict) -> None:
         with open(self.out_dir / "metrics.jsonl", "a", encoding="utf-8") as f:
-            f.write(json.dumps(event.to_dict()) + "\n")
+            f.write(json.dumps(row) + "\n")
+
+    # --- sampling weights and validation ---------------------------------------------
+
+    def sampling_generator(self) -> torch.nn.Module:
+        """The weights samples come from: a copy holding the weight average (its spectral
+        norms re-estimated) when there is one, else the generator itself."""
+        if self.average is None:
+            return self.generator
+        with torch.random.fork_rng(devices=[]):  # building it must not move the run's RNG
+            copy = ActFormerGenerator(self.g_config).to(self.device)
+        return refresh_spectral_norms(self.average.copy_to(copy))
+
+    def validate(self) -> dict:
+        """Score the sampling weights (and, with a weight average, the raw ones as
+        ``raw_val_*``) on the validation split; keep the best when asked. The row that goes
+        into ``metrics.jsonl``."""
+        if self.scorer is None:
+            raise ValueError("no validation split and recogniser were given to this trainer")
+        start = time.perf_counter()
+        scores = self.scorer.score(self.sampling_generator(), self.iteration)
+        row = scores.to_dict()
+        if self.average is not None:
+            raw = self.scorer.score(self.generator, self.iteration).to_dict()
+            row.update({f"raw_{k}": v for k, v in raw.items() if k != "iteration"})
+        row["eval_seconds"] = round(time.perf_counter() - start, 3)
+        if self.config.keep_best and self._is_best(scores):
+            self._save_best(row)
+        return row
+
+    def _is_best(self, scores: ValidationScores) -> bool:
+        if self.best is None:
+            return True
+        if self.config.keep_best == "accuracy":
+            key = (scores.accuracy, -scores.fid_w)
+            return key > (self.best["val_accuracy"], -self.best["val_fid_w"])
+        return scores.fid_w < self.best["val_fid_w"]
+
+    def _save_best(self, row: dict) -> None:
+        folder = self.out_dir / BEST
+        folder.mkdir(parents=True, exist_ok=True)
+        info = {**asdict(self.run_info()), "iteration": self.iteration, "scores": row}
+        save_model(folder / "model", self.sampling_generator(), info)
+        self.best = row
+        best = {"iteration": self.iteration, "keep_best": self.config.keep_best, "scores": row}
+        write_text_atomic(folder / "best.json", json.dumps(best, indent=2) + "\n")
 
     def save(self) -> None:
         """Write the training state and the sampling model (rank 0 only), atomically."""
@@ -439,6 +541,8 @@ class Trainer:
             "sampler": self.sampler.state_dict(),
             "noise": {"state": self.noise.get_state()},
         }
+        if self.average is not None:
+            parts["average"] = self.average.state_dict()
         for name, state in parts.items():
             flat, layout[name] = flatten_state(name, state)
             tensors.update(flat)
@@ -446,10 +550,16 @@ class Trainer:
         save_tensors(self.out_dir / TRAINING_STATE, tensors, meta)
         info = asdict(self.run_info())
         info["iteration"] = self.iteration
-        save_model(self.out_dir / "model", self.generator, info)
+        info["weights"] = "average" if self.average is not None else "raw"
+        save_model(self.out_dir / "model", self.sampling_generator(), info)
 
     def resume(self) -> None:
-        """Continue from ``out_dir/training_state.safetensors`` bit-exactly."""
+        """Continue from ``out_dir/training_state.safetensors`` bit-exactly (temporaries a
+        killed write left behind are removed first)."""
+        if self.rank == 0:
+            for folder in (self.out_dir, self.out_dir / BEST):
+                for left in remove_stale_temporaries(folder):
+                    print(f"removed {left}, left by an interrupted write")
         path = self.out_dir / TRAINING_STATE
         tensors, meta = load_tensors(path)
         saved_cfg = meta.get("run", {}).get("generator")
@@ -475,6 +585,21 @@ class Trainer:
         self.sampler.load_state_dict(state["sampler"])
         self.noise.set_state(state["noise"]["state"])
         self.iteration = int(meta["iteration"])
+        if self.average is not None:
+            if "average" in state:
+                self.average.load_state_dict(state["average"])
+            else:  # a run saved without one: the average starts from the weights as they are
+                self.average = WeightAverage(
+                    self.generator, self.config.ema_decay, self.config.ema_warmup
+                )
+        best = self.out_dir / BEST / "best.json"
+        if self.config.keep_best and best.is_file():
+            try:
+                kept = json.loads(best.read_text(encoding="utf-8"))
+                if kept.get("keep_best") == self.config.keep_best:
+                    self.best = kept["scores"]
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                raise CheckpointError(f"{best}: cannot read the best scores ({exc})") from None
         self._truncate_log()
 
     def _truncate_log(self) -> None:
@@ -482,9 +607,16 @@ class Trainer:
         log = self.out_dir / "metrics.jsonl"
         if self.rank != 0 or not log.exists():
             return
-        kept = [
-            line
-            for line in log.read_text(encoding="utf-8").splitlines()
-            if line.strip() and json.loads(line)["iteration"] <= self.iteration
-        ]
+        lines = [line for line in log.read_text(encoding="utf-8").splitlines() if line.strip()]
+        kept = []
+        for number, line in enumerate(lines, start=1):
+            try:
+                iteration = json.loads(line)["iteration"]
+            except (ValueError, KeyError, TypeError):
+                if number == len(lines):  # torn by a crash while it was written
+                    print(f"{log}:{number}: dropped an incomplete last line")
+                    continue
+                raise CheckpointError(f"{log}:{number}: not a log line ({line[:60]!r})") from None
+            if iteration <= self.iteration:
+                kept.append(line)
         write_text_atomic(log, "".join(line + "\n" for line in kept))

@@ -15,12 +15,21 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from core.data.dataset import MotionDataset
+from core.data.cache import read_manifest, resolve_cache_spec
+from core.data.dataset import MotionDataset, load_dataset, synthetic_dataset
 from core.metrics import accuracy, fid_per_class, frechet_distance
 from core.prior import GaussianProcessPrior
-from core.recognition import TrainedRecognizer, clip_windows, dataset_hash
+from core.recognition import (
+    TrainedRecognizer,
+    clip_windows,
+    dataset_hash,
+    default_recognizer_path,
+    load_recognizer,
+)
 
 SYNTHETIC_VALIDATION_SEED = 2  # training uses data seed 0, the held-out split seed 1
+SYNTHETIC_VALIDATION_CLIPS = 32  # clips per action of the synthetic validation split
+VALIDATION_SPLIT = "val"  # the split of a prepared cache that `validation_for` looks for
 LATENT_SEED_BASE = 1_000_000_007  # far from the seeds users and `evaluate` draw
 
 
@@ -137,3 +146,44 @@ class ValidationScorer:
             fid_w=frechet_distance(features, self.real_features, warn_singular=False),
             fid_m=fid_m,
         )
+
+
+def validation_for(
+    data: str, training: MotionDataset, recognizer: str = "default", split: str = "auto"
+) -> tuple[TrainedRecognizer, MotionDataset]:
+    """The recogniser and validation split for a run trained on ``data``.
+
+    ``recognizer``: ``"default"`` (the embedded one for the person count) or a file.
+    ``split``: ``"auto"`` (synthetic: data seed `SYNTHETIC_VALIDATION_SEED`; a cache: its
+    `VALIDATION_SPLIT` split) or a ``--data``-style spec. Raises `ValidationError` saying
+    what is missing; the training split itself is refused (`check_disjoint`).
+    """
+    persons = training.persons
+    if recognizer == "default":
+        path = default_recognizer_path(persons)
+        if not path.is_file():
+            raise ValidationError(f"no default recogniser for {persons} person(s) ({path})")
+        trained = load_recognizer(path)
+    else:
+        trained = load_recognizer(recognizer)
+    if split != "auto":
+        validation = load_dataset(split, persons)
+    elif data == "synthetic":
+        validation = synthetic_dataset(
+            persons, seed=SYNTHETIC_VALIDATION_SEED, clips_per_action=SYNTHETIC_VALIDATION_CLIPS
+        )
+    else:
+        cache = resolve_cache_spec(data)
+        if cache is None:
+            raise ValidationError(f"{data}: no validation split is known for this data")
+        folder = cache[0]
+        if VALIDATION_SPLIT not in read_manifest(folder)["splits"]:
+            raise ValidationError(
+                f"{folder}: the cache has no {VALIDATION_SPLIT!r} split; prepare one or name "
+                "a validation split"
+            )
+        validation = load_dataset(f"{folder}:{VALIDATION_SPLIT}", persons)
+    check_fits(trained, training, "the training data")
+    check_fits(trained, validation, "the validation split")
+    check_disjoint(training, validation)
+    return trained, validation

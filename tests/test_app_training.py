@@ -226,10 +226,49 @@ def test_kernels_and_precision_go_to_new_runs_only(panel) -> None:
     assert panel.precision_box.currentData() == "auto"
     panel.precision_box.setCurrentIndex(panel.precision_box.findData("fp32"))
     request = panel.request()
-    assert request.options == {"kernels": "reference", "precision": "fp32"}
+    panel.ema_spin.setValue(0.99)
+    panel.eval_spin.setValue(0)
+    assert request.options == {"kernels": "reference", "precision": "fp32"} | {
+        "ema_decay": 0.999,
+        "eval_every": 250,
+    }
+    request = panel.request()
     config = request.training_config()
     assert (config.kernels, config.precision) == ("reference", "fp32")
+    assert (config.ema_decay, config.eval_every) == (0.99, 0)
     assert panel.request(resume=True).options == {}  # a resumed run keeps its own
+
+
+def test_validation_scores_are_plotted_live_and_from_a_resumed_log(panel) -> None:
+    from core.training import Progress
+
+    step = dict(total=10, d_loss=1.0, g_loss=0.5, d_real=0.1, d_fake=-0.1, seconds=0.1)
+    scores = {"iteration": 2, "val_accuracy": 0.5, "val_fid_w": 3.0, "val_fid_m": 4.0,
+              "raw_val_accuracy": 0.4, "raw_val_fid_w": 5.0, "raw_val_fid_m": 6.0}  # fmt: skip
+    panel._on_progress(Progress(1, **step))
+    panel._on_progress(Progress(2, validation=scores, **step))
+    panel.refresh_plots()
+    assert panel.point_count("d_loss") == 2 and panel.point_count("val_fid_w") == 1
+    _, accuracy = panel.curves["val_accuracy"].getData()
+    assert list(accuracy) == [50.0]
+    panel.clear_plots()
+    for row in ({"iteration": 1, **step}, scores):  # the lines of metrics.jsonl
+        panel._append(row["iteration"], row, rate=None)
+    panel._dirty = True
+    panel.refresh_plots()
+    assert panel.point_count("d_loss") == 1 and panel.point_count("raw_val_fid_w") == 1
+
+
+def test_the_default_factory_says_why_a_run_is_not_scored(tmp_path) -> None:
+    from app.training import default_trainer_factory
+
+    cache = tmp_path / "cache"
+    write_toy_cache(cache, persons=2)
+    request = TrainingRequest(tmp_path / "run", data=str(cache), persons=2, batch_size=4,
+                              options={"kernels": "reference", "eval_every": 5})  # fmt: skip
+    trainer = default_trainer_factory(request)
+    assert trainer.scorer is None and trainer.config.eval_every == 0
+    assert len(trainer.notes) == 1 and "no 'val' split" in trainer.notes[0]
 
 
 def test_rate_eta_and_durations() -> None:

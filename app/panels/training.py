@@ -3,8 +3,9 @@
 The panel edits a `TrainingRequest` (data, persons, iterations, batch size, checkpoint
 interval, run folder) and drives a `TrainingController`: Start, Pause / Continue, Stop (the
 run saves a checkpoint), Resume run (continue a stopped run from its folder). Live
-pyqtgraph plots show the D and G losses, D(real) and D(fake) and iterations per second; a
-label shows the iteration and the time left. Preview asks the run for a fresh checkpoint
+pyqtgraph plots show the D and G losses, D(real) and D(fake), iterations per second and,
+when the run scores itself (`core.validation`), the validation Accuracy and FID_w of the
+sampling weights and of the raw ones; a label shows the iteration and the time left. Preview asks the run for a fresh checkpoint
 (or takes the folder's latest ``model.safetensors`` when nothing runs) and emits
 ``preview_requested(path)``, which the window turns into a sample in the viewport.
 
@@ -29,6 +30,7 @@ import torch
 from PySide6.QtCore import Qt, QTimer, Signal
 from PySide6.QtWidgets import (
     QComboBox,
+    QDoubleSpinBox,
     QFileDialog,
     QFormLayout,
     QGroupBox,
@@ -69,7 +71,15 @@ _CURVES = {  # key: (plot, label, colour, dashed)
     "d_real": ("scores", "D(real)", "#009E73", False),
     "d_fake": ("scores", "D(fake)", "#CC79A7", True),
     "rate": ("rate", "iterations/s", "#404040", False),
+    "val_accuracy": ("accuracy", "sampling weights", "#0072B2", False),
+    "raw_val_accuracy": ("accuracy", "raw weights", "#D55E00", True),
+    "val_fid_w": ("fid", "sampling weights", "#0072B2", False),
+    "raw_val_fid_w": ("fid", "raw weights", "#D55E00", True),
 }
+STEP_KEYS = ("d_loss", "g_loss", "d_real", "d_fake")
+SCORE_KEYS = ("val_accuracy", "raw_val_accuracy", "val_fid_w", "raw_val_fid_w")
+DEFAULT_EMA_DECAY = 0.999
+DEFAULT_EVAL_EVERY = 250
 
 
 def format_duration(seconds: float | None) -> str:
@@ -184,6 +194,7 @@ class TrainingPanel(QWidget):
         controller.held.connect(lambda _: self._show_status(controller.status.value))
         controller.finished.connect(self._on_finished)
         controller.failed.connect(lambda message: self.report_error("Training failed", message))
+        controller.note.connect(lambda message: self.report_error("Training goes on", message))
         controller.status_changed.connect(self._show_status)
         self._show_status(controller.status.value)
 
@@ -243,8 +254,26 @@ class TrainingPanel(QWidget):
         form.addRow("Iterations", self.iterations_spin)
         form.addRow("Batch size", self.batch_spin)
         form.addRow("Checkpoint every", self.checkpoint_spin)
+        self.ema_spin = QDoubleSpinBox(box)
+        self.ema_spin.setRange(0.0, 0.9999)
+        self.ema_spin.setDecimals(4)
+        self.ema_spin.setSingleStep(0.001)
+        self.ema_spin.setValue(DEFAULT_EMA_DECAY)
+        self.ema_spin.setToolTip(
+            "Decay of the generator's weight average that samples come from (0: the raw weights)"
+        )
+        self.eval_spin = QSpinBox(box)
+        self.eval_spin.setRange(0, 1_000_000)
+        self.eval_spin.setValue(DEFAULT_EVAL_EVERY)
+        self.eval_spin.setSpecialValueText("off")
+        self.eval_spin.setToolTip(
+            "Score the sampling weights (Accuracy, FID_w) on a validation split every this "
+            "many iterations, where a recogniser fits the data (0: off)"
+        )
         form.addRow("Kernels", self.kernels_box)
         form.addRow("Precision", self.precision_box)
+        form.addRow("Weight average", self.ema_spin)
+        form.addRow("Score every", self.eval_spin)
         form.addRow("Folder", folder_row)
         return box
 
@@ -281,6 +310,8 @@ class TrainingPanel(QWidget):
             ("losses", "losses"),
             ("scores", "D(real), D(fake)"),
             ("rate", "iterations/s"),
+            ("accuracy", "validation Accuracy (%)"),
+            ("fid", "validation FID_w"),
         ):
             plot = pg.PlotWidget(self, background="w", title=title)
             plot.setFixedHeight(150)
@@ -289,6 +320,8 @@ class TrainingPanel(QWidget):
             plot.setLabel("bottom", "iteration")
             if name != "rate":
                 plot.addLegend(offset=(-5, 5))
+            if name == "fid":
+                plot.setLogMode(y=True)
             plots[name] = plot
         self.curves: dict[str, pg.PlotDataItem] = {}
         for key, (plot, label, colour, dashed) in _CURVES.items():
@@ -313,10 +346,13 @@ class TrainingPanel(QWidget):
         )
 
     def training_options(self) -> dict:
-        """The kernels and precision chosen for a new run (a resumed run keeps its own)."""
+        """The kernels, precision, weight average and scoring period chosen for a new run
+        (a resumed run keeps its own)."""
         return {
             "kernels": self.kernels_box.currentData(),
             "precision": self.precision_box.currentData(),
+            "ema_decay": self.ema_spin.value(),
+            "eval_every": self.eval_spin.value(),
         }
 
     def start(self, resume: bool = False) -> bool:
@@ -475,15 +511,21 @@ class TrainingPanel(QWidget):
         self.total = event.total
         rate, _ = rate_and_eta(self._rate_samples, event.total)
         self._append(event.iteration, event.to_dict(), rate)
+        if event.validation is not None:
+            self._append(event.iteration, event.validation, rate=None)
         self._show_status(self.controller.status.value)
         if not self._plot_timer.isActive():
             self._plot_timer.start()
 
     def _append(self, iteration: int, values: dict, rate: float | None) -> None:
-        for key in ("d_loss", "g_loss", "d_real", "d_fake"):
+        """One ``metrics.jsonl`` row: a step's losses and scores, or a validation row."""
+        for key in (*STEP_KEYS, *SCORE_KEYS):
+            if key not in values:
+                continue
             xs, ys = self.series[key]
             xs.append(float(iteration))
-            ys.append(float(values[key]))
+            scale = 100.0 if key.endswith("accuracy") else 1.0
+            ys.append(scale * float(values[key]))
         if rate is not None:
             xs, ys = self.series["rate"]
             xs.append(float(iteration))
@@ -522,7 +564,7 @@ class TrainingPanel(QWidget):
             curve.setData(np.asarray(xs, dtype=float), np.asarray(ys, dtype=float))
 
     def point_count(self, key: str) -> int:
-        """How many points curve ``key`` (d_loss, g_loss, d_real, d_fake, rate) shows."""
+        """How many points curve ``key`` (a `_CURVES` key) shows."""
         x, _ = self.curves[key].getData()
         return 0 if x is None else len(x)
 

@@ -1,0 +1,145 @@
+"""The weight average and the in-training scores inside the trainer: what is saved, bit-exact
+resume, the best checkpoint, a torn log line, and the command line's choices."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+from toy_data import SMALL_D_WIDTHS, small_generator_config, toy_dataset
+
+from core.checkpoint import load_model_files
+from core.data.dataset import synthetic_dataset
+from core.recognition import default_recognizer_path, load_recognizer
+from core.training import BEST, Trainer, TrainingConfig
+from core.validation import ValidationError, validation_for
+from main import main
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+
+def make_trainer(out, iterations, dataset=None, validation=None, **config):
+    dataset = dataset or toy_dataset()
+    settings = dict(iterations=iterations, batch_size=8, checkpoint_every=2, log_every=1, seed=3,
+                    precision="fp32", ema_decay=0.9, ema_warmup=2)  # fmt: skip
+    settings.update(config)
+    return Trainer(
+        dataset,
+        out,
+        TrainingConfig(**settings),
+        generator_config=small_generator_config(dataset),
+        discriminator_widths=SMALL_D_WIDTHS,
+        validation=validation,
+    )
+
+
+def test_model_file_holds_the_average_and_the_state_holds_both(tmp_path):
+    trainer = make_trainer(tmp_path, iterations=3)
+    trainer.run()
+    tensors, info = load_model_files(tmp_path / "model.safetensors")
+    assert info["weights"] == "average" and info["training"]["ema_decay"] == 0.9
+    key = "embed.parametrizations.weight.original"
+    assert torch.equal(tensors[key], trainer.average.averaged[key])
+    assert not torch.equal(tensors[key], trainer.generator.state_dict()[key])
+    plain = make_trainer(tmp_path / "plain", iterations=1, ema_decay=0.0)
+    plain.run()
+    assert plain.average is None
+    assert load_model_files(tmp_path / "plain" / "model.safetensors")[1]["weights"] == "raw"
+
+
+def test_resume_continues_the_average_bit_exactly(tmp_path):
+    straight = make_trainer(tmp_path / "a", iterations=5)
+    straight.run()
+    first = make_trainer(tmp_path / "b", iterations=2)
+    first.run()
+    resumed = make_trainer(tmp_path / "b", iterations=5)
+    resumed.resume()
+    assert resumed.average.updates == 2
+    resumed.run()
+    for key, value in straight.average.averaged.items():
+        assert torch.equal(value, resumed.average.averaged[key]), key
+
+
+def test_resume_drops_a_torn_last_log_line_and_stale_temporaries(tmp_path, capsys):
+    make_trainer(tmp_path, iterations=2).run()
+    log = tmp_path / "metrics.jsonl"
+    log.write_text(log.read_text() + '{"iteration": 3, "d_lo')
+    stale = tmp_path / ".training_state.safetensors.abc123.tmp.safetensors"
+    stale.write_bytes(b"half")
+    trainer = make_trainer(tmp_path, iterations=3)
+    trainer.resume()
+    out = capsys.readouterr().out
+    assert "dropped an incomplete last line" in out and stale.name in out
+    assert not stale.exists()
+    assert [json.loads(line)["iteration"] for line in log.read_text().splitlines()] == [1, 2]
+    log.write_text('{"iteration": 1}\nnot json\n{"iteration": 2}\n')
+    with pytest.raises(ValueError, match=r"metrics.jsonl:2: not a log line"):
+        make_trainer(tmp_path, iterations=3).resume()
+
+
+@pytest.fixture(scope="module")
+def synthetic_run_data():
+    training = synthetic_dataset(1, seed=0, clips_per_action=2)
+    return training, validation_for("synthetic", training)
+
+
+def test_scores_are_logged_and_the_best_weights_kept(tmp_path, synthetic_run_data):
+    training, validation = synthetic_run_data
+    trainer = make_trainer(tmp_path, iterations=4, dataset=training, validation=validation,
+                           eval_every=2, eval_per_class=2, keep_best="fid_w")  # fmt: skip
+    events = [e for e in trainer.steps() if e.validation is not None]
+    assert [e.iteration for e in events] == [2, 4]
+    rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    scored = [r for r in rows if "val_fid_w" in r]
+    assert [r["iteration"] for r in scored] == [2, 4]
+    assert all("raw_val_fid_w" in r and r["eval_seconds"] >= 0 for r in scored)
+    best = min(scored, key=lambda r: r["val_fid_w"])
+    kept = json.loads((tmp_path / BEST / "best.json").read_text())
+    assert kept["iteration"] == best["iteration"] and kept["scores"] == best
+    _, info = load_model_files(tmp_path / BEST / "model.safetensors")
+    assert info["iteration"] == best["iteration"]
+
+
+def test_scoring_does_not_change_the_training(tmp_path, synthetic_run_data):
+    training, validation = synthetic_run_data
+    scored = make_trainer(tmp_path / "a", iterations=3, dataset=training, validation=validation,
+                          eval_every=1, eval_per_class=2)  # fmt: skip
+    plain = make_trainer(tmp_path / "b", iterations=3, dataset=training)
+    scored.run()
+    plain.run()
+    for key, value in plain.generator.state_dict().items():
+        assert torch.equal(value, scored.generator.state_dict()[key]), key
+
+
+def test_validation_needs_a_fitting_recogniser_and_a_separate_split(synthetic_run_data):
+    training, _ = synthetic_run_data
+    with pytest.raises(ValidationError, match="no validation split is known"):
+        validation_for("elsewhere", training)
+    with pytest.raises(ValidationError, match="does not fit the training data"):
+        validation_for("synthetic", training, recognizer=str(default_recognizer_path(2)))
+    with pytest.raises(ValidationError, match="shares 20 clip"):
+        validation_for("synthetic", training, split="synthetic")
+    assert load_recognizer(default_recognizer_path(1)).persons == 1
+    with pytest.raises(ValueError, match="keep_best needs eval_every"):
+        TrainingConfig(keep_best="fid_w")
+
+
+def test_command_line_eval_flags(tmp_path, capsys):
+    from toy_data import write_toy_cache
+
+    cache = tmp_path / "cache"
+    write_toy_cache(cache)
+    base = ["train", "--data", str(cache), "--persons", "2", "--iterations", "1",
+            "--batch-size", "4", "--kernels", "reference", "--precision", "fp32"]  # fmt: skip
+    assert main([*base, "--out", str(tmp_path / "r1"), "--eval-every", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "--eval-every:" in err and "no 'val' split" in err and len(err.splitlines()) == 1
+    assert main([*base, "--out", str(tmp_path / "r2")]) == 0
+    assert "in-training evaluation is off" in capsys.readouterr().err
+    assert (
+        main([*base, "--out", str(tmp_path / "r3"), "--keep-best", "fid_w", "--eval-every", "0"])
+        == 2
+    )
+    run = json.loads((tmp_path / "r2" / "run.json").read_text())["training"]
+    assert run["ema_decay"] == 0.999 and run["eval_every"] == 0
