@@ -230,7 +230,7 @@ def test_kernels_and_precision_go_to_new_runs_only(panel) -> None:
     panel.eval_spin.setValue(0)
     assert request.options == {"kernels": "reference", "precision": "fp32"} | {
         "ema_decay": 0.999,
-        "eval_every": 250,
+        "eval_every": 500,
     }
     request = panel.request()
     config = request.training_config()
