@@ -138,7 +138,8 @@ class AppState(QObject):
         self.persons = sampler.persons
         if self.action not in sampler.class_names:
             self.action = sampler.class_names[0]
-        if self.spectrum is None or self.spectrum == old_default:
+        gp = sampler.noise_kind == "gp"  # other kinds draw plain noise: no length-scales
+        if self.spectrum is None or self.spectrum == old_default or not gp:
             self.spectrum = self.default_spectrum
         frames = self.model_frames if self.frames == old_frames else self.frames
         self.frames = min(max(frames, 1), self.model_frames)

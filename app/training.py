@@ -113,7 +113,7 @@ def default_trainer_factory(request: TrainingRequest) -> Trainer:
     Where no recogniser or validation split fits the data, the run trains without scores
     and ``trainer.notes`` says why."""
     from core.data.dataset import load_dataset
-    from core.models.generator import GeneratorConfig
+    from core.models.kinds import kind_of_description
 
     if not request.resume:
         data = request.data
@@ -125,7 +125,8 @@ def default_trainer_factory(request: TrainingRequest) -> Trainer:
         data = run_data(info, request.data)
         dataset = load_dataset(data, int(info["persons"]), seed=int(extra.get("seed", 0)))
         config = request.training_config(**saved_training_settings(info))
-        model = GeneratorConfig(**info["generator"])
+        kind = kind_of_description(info)
+        model = kind.config_from_dict(info[kind.config_key])
         widths = tuple(info.get("discriminator", {}).get("widths", ())) or None
     validation, notes = None, []
     if config.eval_every:

@@ -21,7 +21,6 @@ from core.allocator import tune_for_training
 
 ALLOCATOR = tune_for_training()
 
-import torch
 
 from bench.common import emit, log, machine_facts, set_threads, summary
 from core.data.dataset import load_dataset
@@ -30,7 +29,9 @@ from core.validation import validation_for
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="python -m bench.validation_cost", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m bench.validation_cost", description=__doc__.splitlines()[0]
+    )
     parser.add_argument("--persons", type=int, choices=(1, 2), default=1)
     parser.add_argument("--batch", type=int, default=32)
     parser.add_argument("--iterations", type=int, default=10, help="timed training iterations")

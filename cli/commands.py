@@ -10,7 +10,8 @@ import argparse
 import json
 import os
 import sys
-from dataclasses import replace
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from cli.convert import add_convert_subcommand
@@ -19,18 +20,181 @@ from cli.prepare import add_prepare_subcommand
 from core.checkpoint import CheckpointError
 from core.hardware import PRECISIONS
 from core.models.kernels import KERNELS
+from core.models.kinds import DEFAULT_KIND, KINDS, get_kind
 from core.motion import MotionFileError
 from core.prior import LengthScaleSpectrum
 from core.sampling import MotionSampler, SampleRequest
 
 USAGE_ERROR = 2
 DEFAULT_EMA_DECAY = 0.999
-DEFAULT_EVAL_EVERY = 250
+DEFAULT_EVAL_EVERY = 500
 KEEP_BEST = ("fid_w", "accuracy")
 
 
 class UsageError(Exception):
     """Bad input from the user: printed as one line, exit status 2."""
+
+
+@dataclass(frozen=True)
+class ModelFlag:
+    """A ``train`` flag that some model kinds take: ``fields`` maps each kind to its config
+    field (None: a `TrainingConfig` field of the same name as ``dest``)."""
+
+    option: str
+    fields: dict[str, str | None]
+    help: str
+    type: Callable | None = None
+    nargs: str | None = None
+    choices: tuple[str, ...] | None = None
+    invert: bool = False  # a store_true flag that sets its field to False
+
+    @property
+    def dest(self) -> str:
+        return self.option.removeprefix("--").replace("-", "_")
+
+    @property
+    def kinds(self) -> tuple[str, ...]:
+        return tuple(self.fields)
+
+
+def _fields(kinds: str, name: str | None) -> dict[str, str | None]:
+    return {kind: name for kind in kinds.split()}
+
+
+# Grouped in --help by the kinds that take them, in this order.
+MODEL_FLAGS = (
+    ModelFlag("--loss", _fields("actformer csgn", None), "GAN loss", choices=("hinge", "wgan-gp")),
+    ModelFlag(
+        "--d-filter-norm",
+        _fields("actformer csgn", None),
+        "spectral norm of the discriminator's per-joint filters: per joint (new runs' "
+        "default) or over all joints stacked (the authors' code); see docs/training.md. "
+        "--resume keeps the run's own setting",
+        choices=("per-joint", "stack"),
+    ),
+    ModelFlag(
+        "--prior",
+        _fields("actformer csgn", None),
+        "latent prior (gaussian: ablation)",
+        choices=("gp", "gaussian"),
+    ),
+    ModelFlag(
+        "--single-length-scale",
+        _fields("actformer csgn", None),
+        "one GP length-scale for every channel (ablation)",
+        float,
+    ),
+    ModelFlag(
+        "--positional-encoding",
+        _fields("actformer", "positional_encoding"),
+        "ablation (Table 4)",
+        choices=("factored", "independent", "sinusoidal"),
+    ),
+    ModelFlag(
+        "--interaction",
+        _fields("actformer", "interaction"),
+        "ablation (Table 5)",
+        choices=("iformer", "concat"),
+    ),
+    ModelFlag(
+        "--unshared-latent", _fields("actformer", "shared_latent"), "one z per person", invert=True
+    ),
+    ModelFlag(
+        "--kl-weight", _fields("action2motion actor", "kl_weight"), "weight of the KL term", float
+    ),
+    ModelFlag("--hidden", _fields("action2motion", "hidden"), "GRU width", int),
+    ModelFlag("--latent", _fields("action2motion", "latent"), "latent channels per frame", int),
+    ModelFlag("--prior-layers", _fields("action2motion", "prior_layers"), "prior GRU layers", int),
+    ModelFlag(
+        "--posterior-layers",
+        _fields("action2motion", "posterior_layers"),
+        "posterior GRU layers",
+        int,
+    ),
+    ModelFlag(
+        "--decoder-layers", _fields("action2motion", "decoder_layers"), "decoder GRU layers", int
+    ),
+    ModelFlag("--width", _fields("actor", "width"), "Transformer width (= latent size)", int),
+    ModelFlag("--feedforward", _fields("actor", "feedforward"), "feed-forward width", int),
+    ModelFlag("--heads", _fields("actor", "heads"), "attention heads", int),
+    ModelFlag("--layers", _fields("actor", "layers"), "encoder and decoder layers", int),
+    ModelFlag("--dropout", _fields("actor", "dropout"), "dropout", float),
+    ModelFlag(
+        "--representation-weight",
+        _fields("actor", "representation_weight"),
+        "weight of the representation reconstruction",
+        float,
+    ),
+    ModelFlag(
+        "--joints-weight",
+        _fields("actor", "joints_weight"),
+        "weight of the joint-position reconstruction",
+        float,
+    ),
+    ModelFlag("--latent-channels", _fields("csgn", "latent_channels"), "GP latent channels", int),
+    ModelFlag(
+        "--widths",
+        _fields("csgn", "widths"),
+        "channels per graph level, coarsest first (one more than the pyramid's levels)",
+        int,
+        nargs="+",
+    ),
+    ModelFlag("--kernel", _fields("csgn", "kernel"), "temporal kernel (odd)", int),
+)
+# what the TrainingConfig flags mean when not given
+TRAINING_DEFAULTS = {"loss": "hinge", "prior": "gp", "d_filter_norm": "per-joint"}
+
+
+def _flag_default(flag: ModelFlag) -> str:
+    """``default X`` (or ``default X for a, Y for b``) from the kinds' published configs."""
+    values = {}
+    for kind, name in flag.fields.items():
+        if name is None:
+            values[kind] = TRAINING_DEFAULTS.get(flag.dest, "off")
+        else:
+            value = get_kind(kind).defaults()[name]
+            if isinstance(value, tuple):
+                value = " ".join(map(str, value))
+            values[kind] = (not value) if flag.invert else value
+    if flag.invert or len(set(map(str, values.values()))) == 1:
+        return "" if flag.invert else f"default {next(iter(values.values()))}"
+    return "default " + ", ".join(f"{v} for {k}" for k, v in values.items())
+
+
+def _add_model_flags(t: argparse.ArgumentParser) -> None:
+    groups: dict[tuple[str, ...], argparse._ArgumentGroup] = {}
+    for flag in MODEL_FLAGS:
+        if flag.kinds not in groups:
+            names = " | ".join(flag.kinds)
+            if len(flag.kinds) == 1:
+                names += ": " + KINDS[flag.kinds[0]].description
+            groups[flag.kinds] = t.add_argument_group(f"--model {names}")
+        default = _flag_default(flag)
+        text = flag.help + (f" ({default})" if default else "")
+        if flag.invert:
+            groups[flag.kinds].add_argument(flag.option, action="store_true", help=text)
+            continue
+        groups[flag.kinds].add_argument(flag.option, type=flag.type, nargs=flag.nargs,
+                                        choices=flag.choices, default=None, help=text)  # fmt: skip
+
+
+def model_flags_given(args: argparse.Namespace, kind: str) -> tuple[dict, dict]:
+    """The model flags given on the command line: ``(config fields, TrainingConfig
+    fields)``. A flag that ``kind`` does not take raises `UsageError`."""
+    model, training = {}, {}
+    for flag in MODEL_FLAGS:
+        value = getattr(args, flag.dest)
+        if value is None or value is False:
+            continue
+        if kind not in flag.fields:
+            takes = " and ".join(flag.kinds)
+            raise UsageError(f"{flag.option} is a flag of --model {takes}, not of --model {kind}")
+        name = flag.fields[kind]
+        if name is None:
+            training[flag.dest] = value
+        else:
+            model[name] = (not value) if flag.invert else value
+    return model, training
 
 
 def add_subcommands(sub: argparse._SubParsersAction) -> None:
@@ -48,14 +212,21 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--out", required=True, help="output .npz")
     s.set_defaults(func=cmd_sample)
 
-    t = sub.add_parser("train", help="train ActFormer (GAN) on a dataset")
+    t = sub.add_parser("train", help="train a model (ActFormer or a baseline) on a dataset")
+    t.add_argument("--model", choices=tuple(KINDS), default=None,
+                   help="model kind (default actformer; --resume keeps the run's own)")  # fmt: skip
     t.add_argument("--data", default="synthetic", help="'synthetic' or a prepared dataset")
     t.add_argument("--persons", type=int, default=1)
     t.add_argument("--out", required=True, help="run folder (checkpoints, metrics.jsonl)")
     t.add_argument("--resume", action="store_true", help="continue from the run folder")
-    t.add_argument("--iterations", type=int, default=None)
-    t.add_argument("--batch-size", type=int, default=64)
-    t.add_argument("--loss", choices=("hinge", "wgan-gp"), default="hinge")
+    t.add_argument("--iterations", type=int, default=None,
+                   help="default: the model's published budget, else 20000")  # fmt: skip
+    t.add_argument("--batch-size", type=int, default=None,
+                   help="default: the model's published one (actformer, csgn 64; "
+                   "action2motion 128; actor 20)")  # fmt: skip
+    t.add_argument("--lr", type=float, default=None,
+                   help="Adam learning rate (default: the model's published one); betas are "
+                   "(0, 0.999) for GAN kinds, (0.9, 0.999) for VAE kinds")  # fmt: skip
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--checkpoint-every", type=int, default=500)
     t.add_argument("--log-every", type=int, default=10)
@@ -89,6 +260,8 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
                          "else off; 0: off)")  # fmt: skip
     quality.add_argument("--eval-per-class", type=int, default=20, metavar="K",
                          help="generated samples per class for each score (fixed latents)")  # fmt: skip
+    quality.add_argument("--eval-raw", action="store_true",
+                         help="with a weight average, also score the raw weights (raw_val_*)")  # fmt: skip
     quality.add_argument("--keep-best", choices=KEEP_BEST, default=None,
                          help="keep the best-scoring weights in best/model.safetensors")  # fmt: skip
     quality.add_argument("--recognizer", default="default",
@@ -96,21 +269,7 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     quality.add_argument("--validation", default="auto", metavar="SPEC",
                          help="validation split: 'auto' (synthetic: data seed 2; a cache: its "
                          "'val' split) or a --data spec")  # fmt: skip
-    t.add_argument(
-        "--d-filter-norm",
-        choices=("per-joint", "stack"),
-        default=None,
-        help="spectral norm of the discriminator's per-joint filters: per joint (new runs' "
-        "default) or over all joints stacked (the authors' code); see docs/training.md. "
-        "--resume keeps the run's own setting",
-    )
-    ablation = t.add_argument_group("ablations (paper Tables 3-5)")
-    ablation.add_argument("--positional-encoding", default="factored",
-                          choices=("factored", "independent", "sinusoidal"))  # fmt: skip
-    ablation.add_argument("--interaction", default="iformer", choices=("iformer", "concat"))
-    ablation.add_argument("--unshared-latent", action="store_true", help="one z per person")
-    ablation.add_argument("--prior", default="gp", choices=("gp", "gaussian"))
-    ablation.add_argument("--single-length-scale", type=float, default=None, metavar="L")
+    _add_model_flags(t)
     t.set_defaults(func=cmd_train)
     t.error = _one_line_error(t)  # type: ignore[method-assign]
 
@@ -194,7 +353,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from core.data.dataset import load_dataset
-    from core.models.generator import GeneratorConfig
     from core.training import TRAINING_STATE, Trainer, TrainingConfig, saved_training_settings
 
     if args.threads:
@@ -205,6 +363,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise UsageError(f"--resume: {state} not found")
     if not args.resume and state.exists():
         raise UsageError(f"{out} already holds a run; pass --resume to continue it")
+    info = _run_info(out) if args.resume else {}
+    kind_name = info.get("model", DEFAULT_KIND) if info else (args.model or DEFAULT_KIND)
+    if args.model and args.model != kind_name:
+        raise UsageError(f"--model {args.model}: the run in {out} trains --model {kind_name}")
+    kind = get_kind(kind_name)
+    model_fields, training_fields = model_flags_given(args, kind.name)
     distributed = int(os.environ.get("WORLD_SIZE", "1")) > 1
     if distributed:
         backend = "nccl" if torch.cuda.is_available() and args.device != "cpu" else "gloo"
@@ -213,9 +377,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", "0")))
     try:
         dataset = load_dataset(args.data, args.persons, seed=0)
-        info = _run_info(out) if args.resume else {}
         saved = saved_training_settings(info) if info else {}  # the run's own choices
-        filter_norm = args.d_filter_norm or saved.get("d_filter_norm")
+        filter_norm = training_fields.get("d_filter_norm") or saved.get("d_filter_norm")
         for flag, use in (("--bf16", "--precision bf16"), ("--compile", "--kernels fast")):
             if getattr(args, flag[2:]):
                 print(f"warning: {flag} is deprecated, use {use}", file=sys.stderr)
@@ -230,10 +393,18 @@ def cmd_train(args: argparse.Namespace) -> int:
         eval_every = args.eval_every if args.eval_every is not None else DEFAULT_EVAL_EVERY
         if args.keep_best and not eval_every:
             raise UsageError("--keep-best needs --eval-every > 0")
-        config = TrainingConfig(
-            iterations=args.iterations if args.iterations is not None else 20000,
-            batch_size=args.batch_size,
-            loss=args.loss,
+        published = kind.training
+        ablations = {
+            name: training_fields.get(name, saved.get(name, TRAINING_DEFAULTS.get(name)))
+            for name in ("loss", "prior", "single_length_scale")
+        }
+        iterations = published.get("iterations", 20000)
+        config = TrainingConfig.for_model(
+            kind.name,
+            iterations=args.iterations if args.iterations is not None else iterations,
+            # --resume: the run's own batch size and learning rate unless given
+            batch_size=args.batch_size or saved.get("batch_size", published["batch_size"]),
+            lr=args.lr if args.lr is not None else saved.get("lr", published["lr"]),
             seed=args.seed,
             checkpoint_every=args.checkpoint_every,
             log_every=args.log_every,
@@ -244,22 +415,20 @@ def cmd_train(args: argparse.Namespace) -> int:
             ema_decay=ema_decay,
             eval_every=eval_every,
             eval_per_class=args.eval_per_class,
+            eval_raw=args.eval_raw,
             keep_best=args.keep_best,
             device=args.device,
-            prior=args.prior,
-            single_length_scale=args.single_length_scale,
+            **ablations,
             **({"d_filter_norm": filter_norm} if filter_norm else {}),
         )
-        generator_config = GeneratorConfig(
-            num_classes=dataset.num_classes,
-            vertices=dataset.vertices,
-            channels=dataset.channels,
-            persons=dataset.persons,
-            output=dataset.representation,
-            positional_encoding=args.positional_encoding,
-            interaction=args.interaction,
-            shared_latent=not args.unshared_latent,
-        )
+        if info.get(kind.config_key) is not None:  # --resume: the run's model, then the flags
+            try:
+                model_config = kind.config_from_dict(info[kind.config_key])
+            except (TypeError, ValueError) as exc:
+                raise UsageError(f"{out / 'run.json'}: {kind.config_key}: {exc}") from None
+            model_config = replace(model_config, **model_fields)
+        else:
+            model_config = kind.config_for(dataset, **model_fields)
         validation = None
         if config.eval_every:
             from core.validation import ValidationError, validation_for
@@ -271,9 +440,12 @@ def cmd_train(args: argparse.Namespace) -> int:
                     raise UsageError(f"--eval-every: {exc}") from None
                 print(f"note: in-training evaluation is off: {exc}", file=sys.stderr)
                 config = replace(config, eval_every=0, keep_best=None)
-        trainer = Trainer(dataset, out, config, generator_config, validation=validation)
+        trainer = Trainer(
+            dataset, out, config, model_config, validation=validation, model=kind.name
+        )
         if trainer.rank == 0:
-            print(f"kernels {config.kernels}, {trainer.precision.describe()}", file=sys.stderr)
+            print(f"model {kind.name}, kernels {config.kernels}, {trainer.precision.describe()}",
+                  file=sys.stderr)  # fmt: skip
             if trainer.precision.warning:
                 print(f"warning: {trainer.precision.warning}", file=sys.stderr)
         if args.resume:
@@ -285,8 +457,11 @@ def cmd_train(args: argparse.Namespace) -> int:
         for event in trainer.steps():
             bar.update(event.iteration - last)
             last = event.iteration
-            bar.set_postfix(d=f"{event.d_loss:.3f}", g=f"{event.g_loss:.3f}",
-                            real=f"{event.d_real:.2f}", fake=f"{event.d_fake:.2f}")  # fmt: skip
+            if event.terms is not None:
+                bar.set_postfix({k: f"{v:.3f}" for k, v in event.terms.items()})
+            else:
+                bar.set_postfix(d=f"{event.d_loss:.3f}", g=f"{event.g_loss:.3f}",
+                                real=f"{event.d_real:.2f}", fake=f"{event.d_fake:.2f}")  # fmt: skip
             if event.validation is not None and show:
                 v = event.validation
                 bar.write(f"iteration {event.iteration}: validation accuracy "

@@ -177,13 +177,18 @@ def check_model_description(info: dict, where: str) -> None:
         raise _field_error(where, "bone_lengths", "a list of finite lengths ≥ 0", lengths)
     if not isinstance(info.get("skeleton"), dict):
         raise _field_error(where, "skeleton", "an object", info.get("skeleton"))
-    generator = info.get("generator")
+    model = info.get("model", "actformer")
+    if not isinstance(model, str) or not model:
+        raise _field_error(where, "model", "the name of a model kind", model)
+    # ActFormer files keep their config under "generator", the other kinds under "model_config"
+    section = "generator" if model == "actformer" else "model_config"
+    generator = info.get(section)
     if not isinstance(generator, dict):
-        raise _field_error(where, "generator", "an object (the generator config)", generator)
+        raise _field_error(where, section, f"an object (the {model} config)", generator)
     for key, value in generator.items():
         if isinstance(value, int) and not isinstance(value, bool):
-            limit = 256 if key == "depth" else MAX_GENERATOR_SIZE
+            limit = 256 if key in ("depth", "layers") else MAX_GENERATOR_SIZE
             if not 0 <= value <= limit:
-                raise _field_error(where, f"generator.{key}", f"an integer in 0..{limit}", value)
+                raise _field_error(where, f"{section}.{key}", f"an integer in 0..{limit}", value)
         elif isinstance(value, float) and not math.isfinite(value):
-            raise _field_error(where, f"generator.{key}", "a finite number", value)
+            raise _field_error(where, f"{section}.{key}", "a finite number", value)

@@ -1,4 +1,4 @@
-"""Sampling from a trained generator: one `SampleRequest` → `Motion` clips.
+"""Sampling from a trained model of any kind: one `SampleRequest` → `Motion` clips.
 
 `SampleRequest` says what to draw (action, persons, seeds or a grid, length-scales, frames,
 an interpolation to other seeds); `MotionSampler.serve` draws it. Every front-end (the app's
@@ -6,7 +6,9 @@ tabs, ``main.py sample``/``montage``/``render``, the benchmarks) goes through th
 the default length-scales (`MotionSampler.default_length_scales`: the model's own training
 setting) and the validation live here only. The same request and model give the same motion
 bit for bit: each sample's latent comes from its own ``torch.Generator`` seeded with its seed,
-and a request's thread count depends only on its size (`sampling_threads`).
+and a request's thread count depends only on its size (`sampling_threads`). The model file
+names its kind (`core.models.kinds`; files without one hold ActFormer): GP-noise kinds take
+length-scales, standard-normal ones refuse them.
 """
 
 from __future__ import annotations
@@ -22,8 +24,14 @@ import numpy as np
 import torch
 
 from core.checkpoint import CheckpointError, load_model_files
-from core.models.generator import ActFormerGenerator, GeneratorConfig
 from core.models.kernels import prepare_for_sampling
+from core.models.kinds import (
+    Body,
+    LatentNoise,
+    kind_of_description,
+    noise_shape,
+    representation_of,
+)
 from core.motion import Motion
 from core.prior import GaussianProcessPrior, LengthScaleSpectrum
 from core.representations import (
@@ -199,17 +207,19 @@ def bake_spectral_norm(module: torch.nn.Module) -> torch.nn.Module:
 
 
 class MotionSampler:
-    """A loaded generator plus what is needed to produce `Motion` clips from it."""
+    """A loaded model (``generator``, of any kind) plus what is needed to produce `Motion`
+    clips from it."""
 
     def __init__(
         self,
-        generator: ActFormerGenerator,
+        generator: torch.nn.Module,
         info: dict,
         source: str = "",
         threads: int | None = None,
     ) -> None:
         """``threads``: intra-op threads for every request; None: `request_threads` (one
         thread for small requests, torch's setting for large ones)."""
+        self.kind = kind_of_description(info)
         self.generator = bake_spectral_norm(generator).eval()
         self.info = info
         self.source = source
@@ -222,7 +232,7 @@ class MotionSampler:
         self.fps = float(info["fps"])
         self.bone_lengths = torch.tensor(info["bone_lengths"], dtype=torch.float32)
         self.rest_offsets = None  # 6D models: forward kinematics on the training data's rest pose
-        if generator.cfg.output == "rot6d":
+        if representation_of(generator.cfg) == "rot6d":
             rest = (info.get("extra") or {}).get("rest_joints")
             if rest is None:
                 raise CheckpointError(
@@ -234,8 +244,19 @@ class MotionSampler:
             )
 
     @property
-    def config(self) -> GeneratorConfig:
+    def config(self):
+        """The model's config (its kind's config class; all have ``frames`` and ``persons``)."""
         return self.generator.cfg
+
+    @property
+    def noise_kind(self) -> str:
+        """``"gp"`` (takes length-scales) or ``"gaussian"`` (standard-normal noise)."""
+        return self.kind.noise_kind
+
+    @property
+    def latent_channels(self) -> int:
+        """Channels of the noise's last axis (a GP kind's latent channels)."""
+        return noise_shape(self.config, 1)[-1] if self.noise_kind == "gp" else 0
 
     @property
     def persons(self) -> int:
@@ -245,8 +266,17 @@ class MotionSampler:
     def load(cls, path: str | os.PathLike) -> MotionSampler:
         tensors, info = load_model_files(path)
         try:
-            config = GeneratorConfig(**info["generator"])
-            generator = ActFormerGenerator(config)
+            kind = kind_of_description(info)
+        except ValueError as exc:
+            raise CheckpointError(f"{path}: {exc}") from None
+        try:
+            config = kind.config_from_dict(info[kind.config_key])
+            skeleton = Skeleton.from_dict(info["skeleton"])
+            skeleton = BUILTIN_SKELETONS.get(skeleton.name, skeleton)
+            rest = (info.get("extra") or {}).get("rest_joints")
+            body = Body.of(skeleton, info["bone_lengths"], rest)
+            with torch.random.fork_rng(devices=[]):  # the fresh weights are overwritten
+                generator = kind.build(config, body)
             generator.load_state_dict(tensors)
             for key in ("class_names", "skeleton", "fps", "bone_lengths"):
                 info[key]  # noqa: B018 - presence check
@@ -284,48 +314,68 @@ class MotionSampler:
             )
 
     @property
-    def default_length_scales(self) -> LengthScaleSpectrum:
+    def default_length_scales(self) -> LengthScaleSpectrum | None:
         """The spectrum a request without length-scales gets: the model's training setting
         (one length-scale L for a single-length-scale model, as the spectrum L..L; else the
-        default spectrum). The only place this default is decided."""
+        default spectrum); None for a standard-normal-noise kind. The only place this
+        default is decided."""
+        if self.noise_kind != "gp":
+            return None
         single = self.info.get("training", {}).get("single_length_scale")
         if single is not None:
             return LengthScaleSpectrum(float(single), float(single), 1.0)
-        return LengthScaleSpectrum.default(self.config.latent_channels)
+        return LengthScaleSpectrum.default(self.latent_channels)
 
-    def length_scale_spectrum(self, length_scales: LengthScales) -> LengthScaleSpectrum:
+    def check_length_scales(self, length_scales) -> None:
+        """`SamplingError` when a standard-normal-noise model is given length-scales."""
+        if length_scales is not None and self.noise_kind != "gp":
+            raise SamplingError(
+                f"{self.source or 'this model'}: model kind {self.kind.name!r} draws "
+                "standard-normal noise and takes no length-scales"
+            )
+
+    def length_scale_spectrum(self, length_scales: LengthScales) -> LengthScaleSpectrum | None:
         """A request's length-scales as a spectrum (None: `default_length_scales`)."""
+        self.check_length_scales(length_scales)
         if length_scales is None:
             return self.default_length_scales
         if isinstance(length_scales, LengthScaleSpectrum):
             return length_scales
         return LengthScaleSpectrum(float(length_scales), float(length_scales), 1.0)
 
-    def prior(self, length_scales=None, frames: int | None = None) -> GaussianProcessPrior:
-        """The latent prior; without ``length_scales``, the one the model was trained with.
-
-        ``length_scales`` may also be per-channel values (``(C0,)``), as the prior takes them.
-        """
-        if length_scales is None or isinstance(length_scales, int | float):
+    def noise(self, length_scales=None, frames: int | None = None) -> LatentNoise:
+        """The model's noise for ``frames`` (None: its window); GP kinds: with
+        ``length_scales`` (None: the model's own; also per-channel values ``(C0,)``)."""
+        self.check_length_scales(length_scales)
+        if self.noise_kind == "gp" and (
+            length_scales is None or isinstance(length_scales, int | float)
+        ):
             length_scales = self.length_scale_spectrum(length_scales)
         try:
-            return GaussianProcessPrior(
+            return self.kind.noise(
+                self.config,
                 frames or self.config.frames,
-                self.config.latent_channels,
                 length_scales,
-                kind=self.info.get("training", {}).get("prior", "gp"),
+                prior=self.info.get("training", {}).get("prior", "gp"),
             )
         except ValueError as exc:
             raise SamplingError(f"invalid length-scales: {exc}") from None
 
+    def prior(self, length_scales=None, frames: int | None = None) -> GaussianProcessPrior:
+        """The GP latent prior of a GP-noise kind; without ``length_scales``, the one the
+        model was trained with (`SamplingError` for a standard-normal-noise kind)."""
+        noise = self.noise(length_scales, frames)
+        if noise.prior is None:
+            raise SamplingError(f"a {self.kind.name} model has no GP prior")
+        return noise.prior
+
     def latents(
         self, seeds: list[int], length_scales=None, frames: int | None = None
     ) -> torch.Tensor:
-        """``(n, T, C0)`` (or ``(n, P, T, C0)`` with unshared latents), one draw per seed."""
-        prior = self.prior(length_scales, frames)
-        persons = None if self.config.shared_latent else self.persons
-        draws = [prior.sample(1, torch.Generator().manual_seed(int(s)), persons) for s in seeds]
-        return torch.cat(draws)
+        """``(n, *noise shape)``, one draw per seed from its own ``torch.Generator``:
+        ``(n, T, C0)`` (or ``(n, P, T, C0)`` with unshared latents) for GP kinds."""
+        noise = self.noise(length_scales, frames)
+        return torch.cat([noise.sample(1, torch.Generator().manual_seed(int(s))) for s in seeds])
 
     def check(self, request: SampleRequest) -> int:
         """Check ``request`` against this model (action, persons, frames); returns the class

@@ -1,4 +1,5 @@
-"""Conditional GAN training of the ActFormer generator (paper §3.3, Appendix B).
+"""Training of every model kind (`core.models.kinds`): the conditional GAN of ActFormer
+(paper §3.3, Appendix B) and CSGN, and the VAE baselines (Action2Motion, ACTOR).
 
 `Trainer.steps()` is an iterator of `Progress` events: the command line prints them with tqdm,
 the app plots them, and stopping is simply ceasing to iterate (then `save()`), or calling
@@ -6,9 +7,11 @@ the app plots them, and stopping is simply ceasing to iterate (then `save()`), o
 rank draws the same global batch from the same random state and trains on its slice, so the
 result matches a single process at the same global batch.
 
-One iteration = ``d_steps`` discriminator updates (fresh real windows and fresh noise each)
-then one generator update. The fake batches of the discriminator steps come from a single
-generator pass, which is the same computation since G does not change between them.
+One GAN iteration = ``d_steps`` discriminator updates (fresh real windows and fresh noise
+each) then one generator update. The fake batches of the discriminator steps come from a
+single generator pass, which is the same computation since G does not change between them.
+One VAE iteration = one Adam step on the model's ``training_loss`` over a real batch, its
+reparametrisation noise drawn from the run's own checkpointed generator.
 """
 
 from __future__ import annotations
@@ -40,15 +43,15 @@ from core.data.dataset import MotionDataset
 from core.data.windows import WindowSampler
 from core.ema import WeightAverage, refresh_spectral_norms
 from core.hardware import PRECISIONS, PrecisionChoice, resolve_precision
-from core.models.discriminator import DiscriminatorConfig
-from core.models.generator import ActFormerGenerator, GeneratorConfig
+from core.models.generator import GeneratorConfig
 from core.models.kernels import (
     build_discriminator,
     build_generator,
     check_kernels,
     compiled_for_training,
+    use_kernels,
 )
-from core.prior import GaussianProcessPrior
+from core.models.kinds import DEFAULT_KIND, Body, get_kind, kind_of_config, representation_of
 from core.recognition import TrainedRecognizer
 from core.validation import ValidationScorer, ValidationScores, check_disjoint
 
@@ -94,6 +97,7 @@ class TrainingConfig:
     # score the sampling weights every eval_every iterations on a validation split (0: off)
     eval_every: int = 0
     eval_per_class: int = 20
+    eval_raw: bool = False  # with a weight average, also score the raw weights (twice the cost)
     keep_best: str | None = None  # "fid_w" or "accuracy": keep best/model.safetensors
 
     def __post_init__(self) -> None:
@@ -125,6 +129,11 @@ class TrainingConfig:
                 f"d_filter_norm must be 'per-joint' or 'stack', got {self.d_filter_norm!r}"
             )
 
+    @classmethod
+    def for_model(cls, model: str, **fields) -> TrainingConfig:
+        """The model kind's published settings (lr, betas, batch size...), then ``fields``."""
+        return cls(**{**get_kind(model).training, **fields})
+
 
 # Runs saved before `d_filter_norm` existed trained their discriminator with this one.
 LEGACY_FILTER_NORM = "stack"
@@ -150,7 +159,9 @@ def saved_training_settings(run_info: dict) -> dict:
 
 @dataclass
 class Progress:
-    """One logged iteration. ``d_real``/``d_fake`` are mean discriminator scores."""
+    """One logged iteration. ``d_real``/``d_fake`` are mean discriminator scores. VAE runs
+    have no discriminator: ``g_loss`` is their total loss, the D fields are 0.0, and
+    ``terms`` holds the loss terms (``loss``, ``kl``, the reconstructions)."""
 
     iteration: int
     total: int
@@ -162,11 +173,14 @@ class Progress:
     checkpointed: bool = False
     # the validation row of this iteration (`Trainer.validate`), when one was scored
     validation: dict | None = None
+    terms: dict | None = None  # a VAE's loss terms
 
     def to_dict(self) -> dict:
         """The step's line of ``metrics.jsonl`` (validation rows are lines of their own)."""
         d = asdict(self)
         d.pop("validation")
+        if d["terms"] is None:
+            d.pop("terms")
         return d
 
 
@@ -190,7 +204,12 @@ def _distributed() -> tuple[int, int]:
 
 @dataclass
 class RunInfo:
-    """What a run folder says about its data (written to ``run.json``)."""
+    """What a run folder says about its data and model (written to ``run.json``).
+
+    ``model`` names the kind; its config is under the kind's key (`ModelKind.config_key`):
+    ``generator`` for ActFormer, ``model_config`` for the others. VAE kinds have no
+    ``discriminator``. `to_dict` leaves the absent ones out.
+    """
 
     dataset: str
     persons: int
@@ -198,26 +217,38 @@ class RunInfo:
     skeleton: dict
     fps: float
     bone_lengths: list[float]
-    generator: dict
-    discriminator: dict
+    generator: dict | None
+    discriminator: dict | None
     training: dict
     extra: dict = field(default_factory=dict)
+    model: str = DEFAULT_KIND
+    model_config: dict | None = None
+
+    def to_dict(self) -> dict:
+        return {k: v for k, v in asdict(self).items() if v is not None}
 
 
 class Trainer:
-    """Owns G, D, their optimisers, the prior, the window sampler and the run folder."""
+    """Owns the model (``generator``), D for GAN kinds, the optimisers, the noise, the
+    window sampler and the run folder."""
 
     def __init__(
         self,
         dataset: MotionDataset,
         out_dir: str | os.PathLike,
         config: TrainingConfig,
-        generator_config: GeneratorConfig | None = None,
+        generator_config=None,
         discriminator_widths: tuple[int, ...] | None = None,
         validation: tuple[TrainedRecognizer, MotionDataset] | None = None,
+        model: str | None = None,
     ) -> None:
-        """``validation``: a recogniser and a validation split that `validate` scores the
-        sampling weights with, every ``config.eval_every`` iterations (needs both)."""
+        """``model``: the kind (`core.models.kinds`); None: the kind of ``generator_config``,
+        else ActFormer. ``generator_config``: that kind's config (None: its defaults for
+        ``dataset``). ``validation``: a recogniser and a validation split that `validate`
+        scores the sampling weights with, every ``config.eval_every`` iterations."""
+        if model is None:
+            model = DEFAULT_KIND if generator_config is None else kind_of_config(generator_config)
+        self.kind = get_kind(model)
         self.dataset, self.config = dataset, config
         self.out_dir = Path(out_dir)
         self.rank, self.world = _distributed()
@@ -227,43 +258,47 @@ class Trainer:
                 f"batch size {config.batch_size} is not divisible by {self.world} processes"
             )
         torch.manual_seed(config.seed)  # model init and spectral-norm vectors
-        self.g_config = generator_config or GeneratorConfig(
-            num_classes=dataset.num_classes,
-            vertices=dataset.vertices,
-            channels=dataset.channels,
-            persons=dataset.persons,
-            output=dataset.representation,
-        )
+        self.g_config = generator_config or self.kind.config_for(dataset)
+        self.kind.check_config(self.g_config)
         self._check_compatible()
-        self.d_config = DiscriminatorConfig(
-            num_classes=dataset.num_classes,
-            vertices=dataset.vertices,
-            edges=list(dataset.metadata.get("graph_edges", dataset.skeleton.bones)),
-            channels=dataset.channels,
-            persons=dataset.persons,
-            filter_norm=config.d_filter_norm,
-            **({"widths": discriminator_widths} if discriminator_widths else {}),
+        self.body = Body.of(
+            dataset.skeleton, dataset.bone_lengths, dataset.metadata.get("rest_joints")
         )
+        gan = self.kind.family == "gan"
+        self.d_config = None
+        if gan:
+            self.d_config = self.kind.discriminator_config(
+                self.g_config,
+                dataset.metadata.get("graph_edges", dataset.skeleton.bones),
+                filter_norm=config.d_filter_norm,
+                **({"widths": discriminator_widths} if discriminator_widths else {}),
+            )
         self.precision: PrecisionChoice = resolve_precision(config.precision, self.device)
-        self.generator = build_generator(self.g_config, config.kernels).to(self.device)
-        # the gradient penalty differentiates D's gradients: the fast set keeps what can
-        self.discriminator = build_discriminator(
-            self.d_config, config.kernels, double_backward=config.loss == "wgan-gp"
-        ).to(self.device)
+        if isinstance(self.g_config, GeneratorConfig):
+            self.generator = build_generator(self.g_config, config.kernels)
+        else:  # the kernel sets cover ActFormer's and D's layers only
+            self.generator = use_kernels(self.kind.build(self.g_config, self.body), "reference")
+        self.generator = self.generator.to(self.device)
         # the fused kernel is the same update as the default loop, several times faster
         fused = self.device.type in ("cpu", "cuda")
         self.g_opt = torch.optim.Adam(
             self.generator.parameters(), config.lr, config.betas, fused=fused
         )
-        self.d_opt = torch.optim.Adam(
-            self.discriminator.parameters(), config.lr, config.betas, fused=fused
+        self.discriminator = self.d_opt = None
+        if gan:
+            # the gradient penalty differentiates D's gradients: the fast set keeps what can
+            self.discriminator = build_discriminator(
+                self.d_config, config.kernels, double_backward=config.loss == "wgan-gp"
+            ).to(self.device)
+            self.d_opt = torch.optim.Adam(
+                self.discriminator.parameters(), config.lr, config.betas, fused=fused
+            )
+        self.latent_noise = self.kind.noise(
+            self.g_config,
+            length_scales=config.single_length_scale if self.kind.noise_kind == "gp" else None,
+            prior=config.prior,
         )
-        self.prior = GaussianProcessPrior(
-            self.g_config.frames,
-            self.g_config.latent_channels,
-            length_scales=config.single_length_scale,
-            kind=config.prior,
-        )
+        self.prior = self.latent_noise.prior  # the GP prior (None for gaussian-noise kinds)
         self.sampler = WindowSampler(
             dataset,
             frames=self.g_config.frames,
@@ -272,6 +307,8 @@ class Trainer:
             permute_persons=config.permute_persons,
         )
         self.noise = torch.Generator().manual_seed(config.seed + 2)
+        # a VAE's reparametrisation noise, drawn where the model runs
+        self.vae_noise = torch.Generator(self.device).manual_seed(config.seed + 3)
         self.iteration = 0
         self._stop = False
         self.average = (
@@ -283,20 +320,22 @@ class Trainer:
         if validation is not None and config.eval_every:
             recognizer, split = validation
             check_disjoint(dataset, split)
-            unshared = None if self.g_config.shared_latent else self.g_config.persons
             self.scorer = ValidationScorer(
-                recognizer, split, self.prior, unshared, config.eval_per_class
+                recognizer, split, self.latent_noise, None, config.eval_per_class
             )
         self.best: dict | None = None  # the best validation row so far (keep_best)
         self.notes: list[str] = []  # what a front-end should tell the user about this run
         # _g_fakes makes the discriminator steps' fakes, _g_train runs the generator step
         self._g_fakes = compiled_for_training(self.generator)
         self._g_train, self._d_train = self._g_fakes, self.discriminator
-        if self.world > 1:
+        if self.world > 1 and gan:
             ids = [self.device.index] if self.device.type == "cuda" else None
             ddp = DistributedDataParallel(self.generator, device_ids=ids)
             self._g_train = compiled_for_training(ddp)
             self._d_train = DistributedDataParallel(self.discriminator, device_ids=ids)
+        elif self.world > 1:  # VAE: training_loss is not forward, gradients averaged by hand
+            for p in self.generator.parameters():
+                dist.broadcast(p.data, 0)
 
     def _check_compatible(self) -> None:
         ds, g = self.dataset, self.g_config
@@ -304,14 +343,14 @@ class Trainer:
             ds.num_classes, ds.vertices, ds.channels, ds.persons
         ):  # fmt: skip
             raise ValueError(
-                f"generator config (classes {g.num_classes}, vertices {g.vertices}, channels "
+                f"{self.kind.name} config (classes {g.num_classes}, vertices {g.vertices}, channels "
                 f"{g.channels}, persons {g.persons}) does not match dataset {ds.name!r} (classes "
                 f"{ds.num_classes}, vertices {ds.vertices}, channels {ds.channels}, persons "
                 f"{ds.persons})"
             )
-        if g.output != ds.representation:
+        if representation_of(g) != ds.representation:
             raise ValueError(
-                f"generator output {g.output!r} does not match dataset {ds.name!r}, whose "
+                f"{self.kind.name} output {representation_of(g)!r} does not match dataset {ds.name!r}, whose "
                 f"clips are in the {ds.representation!r} representation"
             )
 
@@ -325,9 +364,8 @@ class Trainer:
         return t[self.rank * b : (self.rank + 1) * b].to(self.device)
 
     def _noise(self, n: int) -> tuple[torch.Tensor, torch.Tensor]:
-        cfg = self.g_config
-        z = self.prior.sample(n, self.noise, persons=None if cfg.shared_latent else cfg.persons)
-        labels = torch.randint(cfg.num_classes, (n,), generator=self.noise)
+        z = self.latent_noise.sample(n, self.noise)
+        labels = torch.randint(self.g_config.num_classes, (n,), generator=self.noise)
         return z, labels
 
     def _gradient_penalty(self, real, fake, labels) -> torch.Tensor:
@@ -354,6 +392,48 @@ class Trainer:
         return torch.cat(parts).float()
 
     def train_iteration(self) -> dict[str, float]:
+        """One iteration of the kind's family; the logged values (`Progress` fields, and
+        ``terms`` for a VAE)."""
+        if self.kind.family == "vae":
+            return self._vae_iteration()
+        return self._gan_iteration()
+
+    def _vae_iteration(self) -> dict:
+        self.generator.train()
+        real, labels = self.sampler.sample(self.config.batch_size)
+        real, labels = self._my_slice(real), self._my_slice(labels)
+        with self._autocast():
+            loss, terms = self.generator.training_loss(real, labels, generator=self.vae_noise)
+        self.g_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.world > 1:
+            for p in self.generator.parameters():
+                if p.grad is not None:
+                    dist.all_reduce(p.grad)
+                    p.grad /= self.world
+        self.g_opt.step()
+        if self.average is not None:
+            self.average.update(self.generator)
+        names = list(terms)
+        stats = torch.tensor([terms[k] for k in names], dtype=torch.float64)
+        if self.world > 1:
+            stats = stats.to(self.device)
+            dist.all_reduce(stats)
+            stats /= self.world
+        terms = dict(zip(names, stats.tolist(), strict=True))
+        values = {"d_loss": 0.0, "g_loss": terms["loss"], "d_real": 0.0, "d_fake": 0.0}
+        self._check_finite(terms)
+        self.iteration += 1
+        return {**values, "terms": terms}
+
+    def _check_finite(self, values: dict[str, float]) -> None:
+        if not all(math.isfinite(v) for v in values.values()):
+            raise TrainingDiverged(
+                f"iteration {self.iteration + 1}: loss is not finite ({values}); training stopped, "
+                f"the last good checkpoint in {self.out_dir} is kept"
+            )
+
+    def _gan_iteration(self) -> dict[str, float]:
         cfg, b = self.config, self.config.batch_size
         self.generator.train()
         self.discriminator.train()
@@ -392,11 +472,7 @@ class Trainer:
             dist.all_reduce(stats)
             stats /= self.world
         values = dict(zip(("d_loss", "g_loss", "d_real", "d_fake"), stats.tolist(), strict=True))
-        if not all(math.isfinite(v) for v in values.values()):
-            raise TrainingDiverged(
-                f"iteration {self.iteration + 1}: loss is not finite ({values}); training stopped, "
-                f"the last good checkpoint in {self.out_dir} is kept"
-            )
+        self._check_finite(values)
         self.iteration += 1
         return values
 
@@ -450,6 +526,7 @@ class Trainer:
 
     def run_info(self) -> RunInfo:
         ds = self.dataset
+        actformer = self.kind.config_key == "generator"
         return RunInfo(
             dataset=ds.name,
             persons=ds.persons,
@@ -457,8 +534,10 @@ class Trainer:
             skeleton=ds.skeleton.to_dict(),
             fps=ds.fps,
             bone_lengths=ds.bone_lengths.tolist(),
-            generator=self.g_config.to_dict(),
-            discriminator=self.d_config.to_dict(),
+            generator=self.g_config.to_dict() if actformer else None,
+            model_config=None if actformer else self.g_config.to_dict(),
+            discriminator=self.d_config.to_dict() if self.d_config is not None else None,
+            model=self.kind.name,
             training={**asdict(self.config), "resolved_precision": self.precision.to_dict()},
             # scalar facts (clip name lists and per-clip tensors stay in the dataset)
             extra={
@@ -470,7 +549,7 @@ class Trainer:
 
     def _write_run_info(self) -> None:
         path = self.out_dir / "run.json"
-        write_text_atomic(path, json.dumps(asdict(self.run_info()), indent=2) + "\n")
+        write_text_atomic(path, json.dumps(self.run_info().to_dict(), indent=2) + "\n")
 
     def _log(self, event: Progress) -> None:
         self._log_row(event.to_dict())
@@ -489,19 +568,19 @@ class Trainer:
         if self.average is None:
             return self.generator
         with torch.random.fork_rng(devices=[]):  # building it must not move the run's RNG
-            copy = ActFormerGenerator(self.g_config).to(self.device)
+            copy = self.kind.build(self.g_config, self.body).to(self.device)
         return refresh_spectral_norms(self.average.copy_to(copy))
 
     def validate(self) -> dict:
-        """Score the sampling weights (and, with a weight average, the raw ones as
-        ``raw_val_*``) on the validation split; keep the best when asked. The row that goes
-        into ``metrics.jsonl``."""
+        """Score the sampling weights (and, with a weight average and ``eval_raw``, the raw
+        ones as ``raw_val_*``) on the validation split; keep the best when asked. The row
+        that goes into ``metrics.jsonl``."""
         if self.scorer is None:
             raise ValueError("no validation split and recogniser were given to this trainer")
         start = time.perf_counter()
         scores = self.scorer.score(self.sampling_generator(), self.iteration)
         row = scores.to_dict()
-        if self.average is not None:
+        if self.average is not None and self.config.eval_raw:
             raw = self.scorer.score(self.generator, self.iteration).to_dict()
             row.update({f"raw_{k}": v for k, v in raw.items() if k != "iteration"})
         row["eval_seconds"] = round(time.perf_counter() - start, 3)
@@ -520,7 +599,7 @@ class Trainer:
     def _save_best(self, row: dict) -> None:
         folder = self.out_dir / BEST
         folder.mkdir(parents=True, exist_ok=True)
-        info = {**asdict(self.run_info()), "iteration": self.iteration, "scores": row}
+        info = {**self.run_info().to_dict(), "iteration": self.iteration, "scores": row}
         save_model(folder / "model", self.sampling_generator(), info)
         self.best = row
         best = {"iteration": self.iteration, "keep_best": self.config.keep_best, "scores": row}
@@ -535,23 +614,32 @@ class Trainer:
         layout = {}
         parts = {
             "generator": self.generator.state_dict(),
-            "discriminator": self.discriminator.state_dict(),
             "g_opt": self.g_opt.state_dict(),
-            "d_opt": self.d_opt.state_dict(),
             "sampler": self.sampler.state_dict(),
             "noise": {"state": self.noise.get_state()},
         }
+        if self.discriminator is not None:
+            parts["discriminator"] = self.discriminator.state_dict()
+            parts["d_opt"] = self.d_opt.state_dict()
+        else:  # and torch's global generator, which dropout draws from
+            parts["vae_noise"] = {"state": self.vae_noise.get_state(), **self._global_rng()}
         if self.average is not None:
             parts["average"] = self.average.state_dict()
         for name, state in parts.items():
             flat, layout[name] = flatten_state(name, state)
             tensors.update(flat)
-        meta = {"iteration": self.iteration, "layout": layout, "run": asdict(self.run_info())}
+        meta = {"iteration": self.iteration, "layout": layout, "run": self.run_info().to_dict()}
         save_tensors(self.out_dir / TRAINING_STATE, tensors, meta)
-        info = asdict(self.run_info())
+        info = self.run_info().to_dict()
         info["iteration"] = self.iteration
         info["weights"] = "average" if self.average is not None else "raw"
         save_model(self.out_dir / "model", self.sampling_generator(), info)
+
+    def _global_rng(self) -> dict[str, torch.Tensor]:
+        states = {"torch": torch.get_rng_state()}
+        if self.device.type == "cuda":
+            states["device"] = torch.cuda.get_rng_state(self.device)
+        return states
 
     def resume(self) -> None:
         """Continue from ``out_dir/training_state.safetensors`` bit-exactly (temporaries a
@@ -562,10 +650,17 @@ class Trainer:
                     print(f"removed {left}, left by an interrupted write")
         path = self.out_dir / TRAINING_STATE
         tensors, meta = load_tensors(path)
-        saved_cfg = meta.get("run", {}).get("generator")
-        if saved_cfg != self.g_config.to_dict():
+        saved_kind = meta.get("run", {}).get("model", DEFAULT_KIND)
+        if saved_kind != self.kind.name:
             raise CheckpointError(
-                f"{path}: generator config differs from this run's ({saved_cfg} vs "
+                f"{path}: the run trains model {saved_kind!r}, not {self.kind.name!r}"
+            )
+        key = self.kind.config_key
+        saved_cfg = meta.get("run", {}).get(key)
+        if saved_cfg != self.g_config.to_dict():
+            what = "generator" if key == "generator" else self.kind.name
+            raise CheckpointError(
+                f"{path}: {what} config differs from this run's ({saved_cfg} vs "
                 f"{self.g_config.to_dict()})"
             )
         saved_d = meta.get("run", {}).get("discriminator")
@@ -579,9 +674,15 @@ class Trainer:
         layout = meta["layout"]
         state = {k: unflatten_state(tensors, v) for k, v in layout.items()}
         self.generator.load_state_dict(state["generator"])
-        self.discriminator.load_state_dict(state["discriminator"])
         self.g_opt.load_state_dict(state["g_opt"])
-        self.d_opt.load_state_dict(state["d_opt"])
+        if self.discriminator is not None:
+            self.discriminator.load_state_dict(state["discriminator"])
+            self.d_opt.load_state_dict(state["d_opt"])
+        else:
+            self.vae_noise.set_state(state["vae_noise"]["state"])
+            torch.set_rng_state(state["vae_noise"]["torch"])
+            if "device" in state["vae_noise"]:
+                torch.cuda.set_rng_state(state["vae_noise"]["device"], self.device)
         self.sampler.load_state_dict(state["sampler"])
         self.noise.set_state(state["noise"]["state"])
         self.iteration = int(meta["iteration"])

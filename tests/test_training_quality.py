@@ -87,7 +87,7 @@ def synthetic_run_data():
 def test_scores_are_logged_and_the_best_weights_kept(tmp_path, synthetic_run_data):
     training, validation = synthetic_run_data
     trainer = make_trainer(tmp_path, iterations=4, dataset=training, validation=validation,
-                           eval_every=2, eval_per_class=2, keep_best="fid_w")  # fmt: skip
+                           eval_every=2, eval_per_class=2, keep_best="fid_w", eval_raw=True)  # fmt: skip
     events = [e for e in trainer.steps() if e.validation is not None]
     assert [e.iteration for e in events] == [2, 4]
     rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]

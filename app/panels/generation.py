@@ -162,7 +162,7 @@ class GenerationPanel(QWidget):
         return box
 
     def _build_spectrum_box(self) -> QGroupBox:
-        box = QGroupBox("GP length-scales", self)
+        box = self.spectrum_box = QGroupBox("GP length-scales", self)
         form = QFormLayout(box)
         self.min_spin = _scale_spin(box, 0.01, 1000.0, "shortest length-scale (frames)")
         self.max_spin = _scale_spin(box, 0.01, 1000.0, "longest length-scale (frames)")
@@ -339,6 +339,10 @@ class GenerationPanel(QWidget):
         self.model_info.setText(describe(state.sampler) if state.sampler else "no model loaded")
         for widget in (self.persons_box, self.action_list, self.seed_spin, self.frames_spin):
             widget.setEnabled(state.sampler is not None)
+        gp = state.sampler is not None and state.sampler.noise_kind == "gp"
+        self.spectrum_box.setEnabled(gp)
+        self.spectrum_box.setToolTip("" if gp or state.sampler is None else
+                                     "this model draws plain Gaussian noise: no length-scales")  # fmt: skip
 
     def _show_actions(self) -> None:
         with QSignalBlocker(self.action_list):
@@ -370,7 +374,7 @@ class GenerationPanel(QWidget):
             (self.multiplier_spin, spectrum.multiplier),
         ):
             _quietly(spin, spin.setValue, value)
-        channels = self.state.sampler.config.latent_channels if self.state.sampler else 1
+        channels = self.state.sampler.latent_channels if self.state.sampler else 1
         self.spectrum_curve.setData(np.arange(channels), spectrum.values(channels))
 
 
