@@ -26,7 +26,7 @@ from core.prior import LengthScaleSpectrum
 from core.sampling import MotionSampler, SampleRequest
 
 USAGE_ERROR = 2
-DEFAULT_EMA_DECAY = 0.999
+DEFAULT_EMA_DECAY = 0.0  # off until it is shown to help (docs/training.md)
 DEFAULT_EVAL_EVERY = 500
 KEEP_BEST = ("fid_w", "accuracy")
 
@@ -252,8 +252,8 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     quality = t.add_argument_group("sampling weights and in-training evaluation")
     quality.add_argument("--ema-decay", type=float, default=None, metavar="D",
-                         help=f"weight average of G for sampling (default {DEFAULT_EMA_DECAY}; "
-                         "0: off); --resume keeps the run's own")  # fmt: skip
+                         help="weight average of G for sampling, e.g. 0.999 (default 0: off); "
+                         "--resume keeps the run's own")  # fmt: skip
     quality.add_argument("--eval-every", type=int, default=None, metavar="N",
                          help=f"score the sampling weights every N iterations on a validation "
                          f"split (default {DEFAULT_EVAL_EVERY} where a recogniser fits the data, "

@@ -229,7 +229,7 @@ def test_kernels_and_precision_go_to_new_runs_only(panel) -> None:
     panel.ema_spin.setValue(0.99)
     panel.eval_spin.setValue(0)
     assert request.options == {"kernels": "reference", "precision": "fp32"} | {
-        "ema_decay": 0.999,
+        "ema_decay": 0.0,
         "eval_every": 500,
     }
     request = panel.request()

@@ -142,4 +142,4 @@ def test_command_line_eval_flags(tmp_path, capsys):
         == 2
     )
     run = json.loads((tmp_path / "r2" / "run.json").read_text())["training"]
-    assert run["ema_decay"] == 0.999 and run["eval_every"] == 0
+    assert run["ema_decay"] == 0.0 and run["eval_every"] == 0

@@ -78,7 +78,7 @@ _CURVES = {  # key: (plot, label, colour, dashed)
 }
 STEP_KEYS = ("d_loss", "g_loss", "d_real", "d_fake")
 SCORE_KEYS = ("val_accuracy", "raw_val_accuracy", "val_fid_w", "raw_val_fid_w")
-DEFAULT_EMA_DECAY = 0.999
+DEFAULT_EMA_DECAY = 0.0  # off until it is shown to help (docs/training.md)
 DEFAULT_EVAL_EVERY = 500
 
 
