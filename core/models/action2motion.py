@@ -10,8 +10,9 @@ Each step ``t`` is conditioned on the action (one-hot) and a time counter ``(t +
 Training feeds the real previous pose to every step (teacher forcing) and minimises the
 per-frame reconstruction error plus ``kl_weight`` × KL(q ‖ p) (`kl_divergence`). Generation
 runs the prior and decoder step by step, each step fed the pose it produced. Several persons
-are one concatenated pose vector per frame. This module also holds the two helpers that the
-other baselines share: `shape_motion_output` (the output head) and `validate_motion_fields`.
+are one concatenated pose vector per frame. The output head is the ActFormer generator's
+(`core.models.generator.shape_motion_output`); `validate_motion_fields` checks the config
+fields the baselines share.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ from typing import Literal
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+from core.models.generator import shape_motion_output
 
 Representation = Literal["limbs", "rot6d"]
 REPRESENTATION_CHANNELS = {"limbs": 3, "rot6d": 6}
@@ -47,22 +50,6 @@ def validate_motion_fields(cfg, name: str) -> None:
         raise ValueError(
             f"{name}.vertices must be at least 2 (root + one limb), got {cfg.vertices}"
         )
-
-
-def shape_motion_output(x: torch.Tensor, representation: str) -> torch.Tensor:
-    """Raw network output ``(..., V, C)`` → a valid motion in ``representation``.
-
-    ``"limbs"``: vertex 0 (root) stays raw, the other vertices become unit vectors.
-    ``"rot6d"``: vertices 0..V-2 are orthonormalised 6D rotations (Gram–Schmidt), vertex
-    V-1 (translation) stays raw. Same head as the ActFormer generator's.
-    """
-    if representation == "limbs":
-        limbs = F.normalize(torch.tanh(x[..., 1:, :]), dim=-1, eps=1e-6)
-        return torch.cat([x[..., :1, :], limbs], dim=-2)
-    a, b = x[..., :-1, :3], x[..., :-1, 3:]
-    a = F.normalize(a, dim=-1, eps=1e-6)
-    b = F.normalize(b - (a * b).sum(-1, keepdim=True) * a, dim=-1, eps=1e-6)
-    return torch.cat([torch.cat([a, b], dim=-1), x[..., -1:, :]], dim=-2)
 
 
 def kl_divergence(

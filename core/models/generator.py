@@ -215,11 +215,17 @@ class ActFormerGenerator(nn.Module):
         return self._shape_output(x)
 
     def _shape_output(self, x: torch.Tensor) -> torch.Tensor:
-        if self.cfg.output == "limbs":  # vertex 0: raw root; others: unit limb directions
-            limbs = F.normalize(torch.tanh(x[..., 1:, :]), dim=-1, eps=1e-6)
-            return torch.cat([x[..., :1, :], limbs], dim=-2)
-        # rot6d: joints 0..V-2 are 6D rotations (Gram–Schmidt), vertex V-1 the translation
-        a, b = x[..., :-1, :3], x[..., :-1, 3:]
-        a = F.normalize(a, dim=-1, eps=1e-6)
-        b = F.normalize(b - (a * b).sum(-1, keepdim=True) * a, dim=-1, eps=1e-6)
-        return torch.cat([torch.cat([a, b], dim=-1), x[..., -1:, :]], dim=-2)
+        return shape_motion_output(x, self.cfg.output)
+
+
+def shape_motion_output(x: torch.Tensor, representation: str) -> torch.Tensor:
+    """Raw output ``(..., V, C)`` → a valid pose. ``"limbs"``: vertex 0 (root) raw, the
+    others unit limb directions; ``"rot6d"``: vertices 0..V-2 orthonormal 6D rotations
+    (Gram–Schmidt), vertex V-1 the raw translation."""
+    if representation == "limbs":
+        limbs = F.normalize(torch.tanh(x[..., 1:, :]), dim=-1, eps=1e-6)
+        return torch.cat([x[..., :1, :], limbs], dim=-2)
+    a, b = x[..., :-1, :3], x[..., :-1, 3:]
+    a = F.normalize(a, dim=-1, eps=1e-6)
+    b = F.normalize(b - (a * b).sum(-1, keepdim=True) * a, dim=-1, eps=1e-6)
+    return torch.cat([torch.cat([a, b], dim=-1), x[..., -1:, :]], dim=-2)
