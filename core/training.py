@@ -317,7 +317,7 @@ class Trainer:
             else None
         )
         self.scorer: ValidationScorer | None = None
-        if validation is not None and config.eval_every:
+        if validation is not None and config.eval_every and self.rank == 0:  # rank 0 scores
             recognizer, split = validation
             check_disjoint(dataset, split)
             self.scorer = ValidationScorer(
@@ -578,14 +578,15 @@ class Trainer:
         if self.scorer is None:
             raise ValueError("no validation split and recogniser were given to this trainer")
         start = time.perf_counter()
-        scores = self.scorer.score(self.sampling_generator(), self.iteration)
+        sampling = self.sampling_generator()
+        scores = self.scorer.score(sampling, self.iteration)
         row = scores.to_dict()
         if self.average is not None and self.config.eval_raw:
             raw = self.scorer.score(self.generator, self.iteration).to_dict()
             row.update({f"raw_{k}": v for k, v in raw.items() if k != "iteration"})
         row["eval_seconds"] = round(time.perf_counter() - start, 3)
         if self.config.keep_best and self._is_best(scores):
-            self._save_best(row)
+            self._save_best(row, sampling)
         return row
 
     def _is_best(self, scores: ValidationScores) -> bool:
@@ -596,11 +597,11 @@ class Trainer:
             return key > (self.best["val_accuracy"], -self.best["val_fid_w"])
         return scores.fid_w < self.best["val_fid_w"]
 
-    def _save_best(self, row: dict) -> None:
+    def _save_best(self, row: dict, sampling: torch.nn.Module) -> None:
         folder = self.out_dir / BEST
         folder.mkdir(parents=True, exist_ok=True)
         info = {**self.run_info().to_dict(), "iteration": self.iteration, "scores": row}
-        save_model(folder / "model", self.sampling_generator(), info)
+        save_model(folder / "model", sampling, info)
         self.best = row
         best = {"iteration": self.iteration, "keep_best": self.config.keep_best, "scores": row}
         write_text_atomic(folder / "best.json", json.dumps(best, indent=2) + "\n")

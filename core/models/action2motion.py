@@ -52,6 +52,18 @@ def validate_motion_fields(cfg, name: str) -> None:
         )
 
 
+def frame_vectors(x: torch.Tensor, cfg, name: str) -> torch.Tensor:
+    """Motion ``(N, P, T, V, C)`` → one concatenated pose vector per frame ``(N, T, P·V·C)``;
+    ValueError naming the model ``name`` when ``x`` does not fit ``cfg``."""
+    expected = (cfg.persons, cfg.vertices, cfg.channels)
+    if x.dim() != 5 or (x.shape[1], x.shape[3], x.shape[4]) != expected:
+        raise ValueError(
+            f"{name} expects motion (N, {cfg.persons}, T, {cfg.vertices}, {cfg.channels}), "
+            f"got {tuple(x.shape)}"
+        )
+    return x.transpose(1, 2).reshape(x.shape[0], x.shape[2], -1)
+
+
 def kl_divergence(
     mu_q: torch.Tensor, logvar_q: torch.Tensor, mu_p: torch.Tensor, logvar_p: torch.Tensor
 ) -> torch.Tensor:
@@ -163,15 +175,7 @@ class Action2Motion(nn.Module):
         return shape_motion_output(x.transpose(1, 2), cfg.representation)
 
     def _flatten(self, x: torch.Tensor) -> torch.Tensor:
-        """Motion ``(N, P, T, V, C)`` → frame vectors ``(N, T, P·V·C)``."""
-        cfg = self.cfg
-        expected = (cfg.persons, cfg.vertices, cfg.channels)
-        if x.dim() != 5 or (x.shape[1], x.shape[3], x.shape[4]) != expected:
-            raise ValueError(
-                f"Action2Motion expects motion (N, {cfg.persons}, T, {cfg.vertices}, "
-                f"{cfg.channels}), got {tuple(x.shape)}"
-            )
-        return x.transpose(1, 2).reshape(x.shape[0], x.shape[2], -1)
+        return frame_vectors(x, self.cfg, "Action2Motion")
 
     # --- training (teacher forcing) -----------------------------------------------------
 

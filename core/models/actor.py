@@ -20,7 +20,12 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from core.models.action2motion import Representation, shape_motion_output, validate_motion_fields
+from core.models.action2motion import (
+    Representation,
+    frame_vectors,
+    shape_motion_output,
+    validate_motion_fields,
+)
 from core.models.generator import sinusoidal_table
 from core.representations import limbs_to_joints, rot6d_translation_to_joints
 from core.skeleton import NTU25, SMPL24, Skeleton
@@ -195,15 +200,7 @@ class Actor(nn.Module):
         return (self.cfg.width,)
 
     def _flatten(self, x: torch.Tensor) -> torch.Tensor:
-        """Motion ``(N, P, T, V, C)`` → frame vectors ``(N, T, P·V·C)``."""
-        cfg = self.cfg
-        expected = (cfg.persons, cfg.vertices, cfg.channels)
-        if x.dim() != 5 or (x.shape[1], x.shape[3], x.shape[4]) != expected:
-            raise ValueError(
-                f"Actor expects motion (N, {cfg.persons}, T, {cfg.vertices}, {cfg.channels}), "
-                f"got {tuple(x.shape)}"
-            )
-        return x.transpose(1, 2).reshape(x.shape[0], x.shape[2], -1)
+        return frame_vectors(x, self.cfg, "Actor")
 
     def joint_positions(self, motion: torch.Tensor) -> torch.Tensor:
         """``(N, P, T, V, C)`` → joints ``(N, P, T, J, 3)`` with the model's kinematics."""
