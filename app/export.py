@@ -2,12 +2,16 @@
 
 A clip of k samples (grid mode) writes one file per sample: ``name.npz`` for one sample,
 ``name-seed7.npz``, ``name-seed8.npz``, … for several. BVH comes from ``core.export.bvh``
-when that module exists and offers a ``write_bvh(motion, path)``-like function.
+when that module exists and offers a ``write_bvh(motion, path)``-like function; its exact rig
+(helper joints ``<Parent>_to_<Child>``, every joint position reproduced) unless ``rig="plain"``
+is asked for (docs/export.md).
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
+import inspect
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -18,8 +22,9 @@ MotionWriter = Callable[[Motion, Path], object]
 _BVH_FUNCTIONS = ("write_bvh", "save_bvh", "export_bvh")
 
 
-def bvh_writer() -> tuple[MotionWriter | None, str]:
-    """``(writer, "")`` if BVH export is available, else ``(None, reason)``."""
+def bvh_writer(rig: str = "exact") -> tuple[MotionWriter | None, str]:
+    """``(writer, "")`` if BVH export is available, else ``(None, reason)``; ``rig`` is
+    passed to writers that take one (``"exact"`` or ``"plain"``)."""
     try:
         module = importlib.import_module("core.export.bvh")
     except ImportError:
@@ -29,6 +34,8 @@ def bvh_writer() -> tuple[MotionWriter | None, str]:
     for name in _BVH_FUNCTIONS:
         writer = getattr(module, name, None)
         if callable(writer):
+            if "rig" in inspect.signature(writer).parameters:
+                writer = functools.partial(writer, rig=rig)
             return writer, ""
     return None, f"BVH export is not available: core.export.bvh has none of {_BVH_FUNCTIONS}"
 

@@ -1,6 +1,7 @@
 """Live resampling: a `core.sampling.SampleRequest` → a `Clip`, off the GUI thread.
 
-`generate` is the plain function (sampler + request in, clip out; no Qt). `ClipGenerator`
+`generate` is the plain function (sampler + request in, clip out, a grid of samples laid out
+in rows and columns by `lay_out_grid`; no Qt). `ClipGenerator`
 waits for the controls to settle (a short single-shot debounce), builds a job on the GUI
 thread and runs it on one worker thread. By default the job is the `AppState`'s request
 (`AppState.sample_request`) served by its sampler; the Compare tab passes its own job
@@ -17,6 +18,7 @@ thread, `app.training`) keeps the count it runs with.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -29,29 +31,46 @@ from core.motion import Motion
 from core.sampling import MotionSampler, SampleRequest
 
 DEBOUNCE_MS = 40
-# Grid layout: samples stand side by side along x, this far apart at least (metres).
+# Grid layout: samples stand in rows and columns, this far apart at least (metres).
 MIN_SPACING = 1.2
 GAP = 0.8
 
 Job = Callable[[], Clip]  # built on the GUI thread from immutable values, run on the worker
 
 
-def lay_out_side_by_side(samples: list[Motion]) -> Motion:
-    """One `Motion` with the persons of every sample, sample i shifted along x.
+def grid_shape(k: int) -> tuple[int, int]:
+    """``(rows, columns)`` for k samples: one row up to 4, then rows of about twice as
+    many columns (8 samples: 2 × 4), wide like the view."""
+    rows = max(1, round(math.sqrt(k / 2)))
+    return rows, math.ceil(k / rows)
 
-    Joints ``(k·P, T, J, 3)``: persons ``i·P .. i·P + P - 1`` are sample i, offset by
-    ``(i - (k - 1) / 2) × spacing`` so the row is centred; the spacing fits the widest
-    sample plus a gap.
+
+def lay_out_grid(samples: list[Motion]) -> Motion:
+    """One `Motion` with the persons of every sample, laid out in rows and columns.
+
+    Joints ``(k·P, T, J, 3)``: persons ``i·P .. i·P + P - 1`` are sample i, in row
+    ``i // columns`` and column ``i % columns`` (`grid_shape`). Columns run along x, rows
+    go back along -z (row 0 nearest a front camera), every other row shifted by half a
+    column so that its samples show between those in front; the grid is centred on the
+    origin. The spacing fits the widest (deepest) sample plus a gap.
     """
     if len(samples) == 1:
         return samples[0]
-    widths = [float(np.ptp(m.joints[..., 0])) for m in samples]
-    spacing = max(MIN_SPACING, max(widths) + GAP)
     k = len(samples)
+    rows, columns = grid_shape(k)
+    widths = [float(np.ptp(m.joints[..., 0])) for m in samples]
+    depths = [float(np.ptp(m.joints[..., 2])) for m in samples]
+    spacing = max(MIN_SPACING, max(widths) + GAP)
+    row_spacing = max(MIN_SPACING, max(depths) + GAP)
+    stagger = 0.5 if rows > 1 else 0.0
+    mean_shift = np.mean([(i // columns) % 2 for i in range(k)]) * stagger
     shifted = []
     for i, m in enumerate(samples):
+        r, c = divmod(i, columns)
+        in_row = min(columns, k - r * columns)  # a short last row is centred too
         joints = m.joints.copy()
-        joints[..., 0] += (i - (k - 1) / 2) * spacing
+        joints[..., 0] += (c - (in_row - 1) / 2 + (r % 2) * stagger - mean_shift) * spacing
+        joints[..., 2] -= (r - (rows - 1) / 2) * row_spacing
         shifted.append(joints)
     first = samples[0]
     return Motion(
@@ -60,17 +79,27 @@ def lay_out_side_by_side(samples: list[Motion]) -> Motion:
         first.fps,
         first.action,
         first.seed,
-        metadata={"grid": k, "spacing": spacing, "persons_per_sample": first.num_persons},
+        metadata={
+            "grid": k,
+            "rows": rows,
+            "columns": columns,
+            "spacing": spacing,
+            "row_spacing": row_spacing,
+            "persons_per_sample": first.num_persons,
+        },
     )
 
 
+lay_out_side_by_side = lay_out_grid  # the name from before grids had rows
+
+
 def generate(sampler: MotionSampler, request: SampleRequest) -> Clip:
-    """Serve ``request`` and lay its samples out side by side; raises
+    """Serve ``request`` and lay its samples out in a grid (`lay_out_grid`); raises
     `core.sampling.SamplingError` for bad input."""
     start = time.perf_counter()
     samples = sampler.serve(request)
     return Clip(
-        motion=lay_out_side_by_side(samples),
+        motion=lay_out_grid(samples),
         samples=tuple(samples),
         persons_per_sample=sampler.persons,
         generation_ms=(time.perf_counter() - start) * 1000.0,

@@ -15,7 +15,7 @@ from app.main_window import run_app
 from app.models import ModelLoadError, default_source, load_model
 from app.settings import LabSettings, user_settings
 from app.state import AppState
-from core.sampling import SamplingError
+from core.sampling import SamplingError, sampling_threads
 
 _DEFAULT_PERSONS = 1  # main.py's default for --persons
 
@@ -32,22 +32,25 @@ def _restore_session(args: argparse.Namespace, settings: LabSettings) -> bool:
 def launch(args: argparse.Namespace) -> int:
     """Open the window on the default model for ``args.persons`` (or the last session's).
 
-    Torch keeps its default thread count (for the training panel); interactive sampling
-    limits only its own thread (`core.sampling.sampling_threads`).
+    Torch keeps its default thread count (for the training panel); loading the model and
+    interactive sampling run on one intra-op thread (`core.sampling.sampling_threads`):
+    building a small model's layers on two threads of two busy cores takes seconds.
     """
     settings = LabSettings(None if args.screenshot is not None else user_settings())
     source, action = default_source(args.persons), args.action
     sampler = None
     if _restore_session(args, settings):
         try:
-            sampler = load_model(settings.model_source)
+            with sampling_threads(1):
+                sampler = load_model(settings.model_source)
             source = settings.model_source
             action = settings.action if settings.action in sampler.class_names else None
         except ModelLoadError as exc:
             print(f"note: last model not loaded, using the default: {exc}", file=sys.stderr)
     try:
         if sampler is None:
-            sampler = load_model(source)
+            with sampling_threads(1):
+                sampler = load_model(source)
         action = action or sampler.class_names[0]
         sampler.action_index(action)  # fail early with the list of known actions
     except (ModelLoadError, SamplingError) as exc:

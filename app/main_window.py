@@ -37,6 +37,7 @@ from app.models import display_name
 from app.panels.compare import ComparePanel
 from app.panels.generation import GenerationPanel, PathChooser
 from app.panels.playback import PlaybackBar
+from app.panels.results import ResultsPanel
 from app.panels.training import FolderChooser, TrainingPanel
 from app.playback import PlaybackClock
 from app.settings import APPLICATION, ORGANISATION, LabSettings, user_settings
@@ -60,7 +61,7 @@ _SCREENSHOT_FALLBACK_MS = 5000
 
 ExportPathChooser = Callable[[str, str], str | None]  # (format, suggested path) -> path
 Confirm = Callable[[], bool]
-GENERATE_TAB, COMPARE_TAB = 0, 1
+GENERATE_TAB, COMPARE_TAB, RESULTS_TAB = 0, 1, 2
 
 # (key, what it does, AppState method name): the Playback menu and the Help dialog.
 SHORTCUTS: tuple[tuple[str, str, str], ...] = (
@@ -134,12 +135,19 @@ class MainWindow(QMainWindow):
         self.viewport = Viewport(self.state, central)
         self.playback_bar = PlaybackBar(self.state, central)
         self.playback_bar.camera_chosen.connect(self.viewport.set_camera)
+        self.playback_bar.fit_requested.connect(self.fit_view)
         layout.addWidget(self.viewport, stretch=1)
         layout.addWidget(self.playback_bar)
         self.tabs.addTab(central, "Generate")
         self._compare_page = QWidget(self.tabs)  # the ComparePanel goes in when first shown
         QVBoxLayout(self._compare_page).setContentsMargins(0, 0, 0, 0)
         self.tabs.addTab(self._compare_page, "Compare")
+        self.results_panel = ResultsPanel(
+            self.state, self.report_error, threaded=threaded, parent=self.tabs
+        )
+        self.tabs.addTab(self.results_panel, "Results")
+        self._generation_dock_shown: bool | None = None  # before the Compare tab hid it
+        self._generation_dock_raised = True
         self.tabs.currentChanged.connect(self._on_tab)
         self.setCentralWidget(self.tabs)
 
@@ -222,6 +230,21 @@ class MainWindow(QMainWindow):
         self.ghost_action.setToolTip("Draw fading poses of a few earlier frames")
         self.ghost_action.toggled.connect(self.set_ghost)
         view_menu.addSeparator()
+        self.fit_view_action = view_menu.addAction("&Fit view")
+        self.fit_view_action.setShortcut(QKeySequence("F"))
+        self.fit_view_action.setShortcutContext(Qt.ShortcutContext.WindowShortcut)
+        self.fit_view_action.setToolTip("Aim the camera preset at every person and frame")
+        self.fit_view_action.triggered.connect(self.fit_view)
+        self.addAction(self.fit_view_action)  # works while the menu bar is hidden, too
+        self.antialias_action = view_menu.addAction("Smooth &edges (anti-aliasing)")
+        self.antialias_action.setCheckable(True)
+        self.antialias_action.setToolTip(
+            "4× multisampling; off by default on software OpenGL, where it halves the frame rate"
+        )
+        self.antialias_action.setChecked(self.viewport.antialias)
+        self.antialias_action.toggled.connect(self.set_antialias)
+        self.viewport.antialias_decided.connect(self._show_antialias)
+        view_menu.addSeparator()
         self.compare_action = view_menu.addAction("&Compare real vs generated")
         self.compare_action.triggered.connect(lambda: self.tabs.setCurrentIndex(COMPARE_TAB))
 
@@ -263,9 +286,17 @@ class MainWindow(QMainWindow):
         self._update_export_actions()
 
     def _on_generated(self, clip: Clip) -> None:
-        if clip.generation_ms is not None:
-            self.timing_label.setText(f"generated in {clip.generation_ms:.0f} ms")
+        self._show_timing(clip)
         self._show_status()
+
+    def _show_timing(self, clip: Clip) -> None:
+        """The status bar's "sampled in X ms, drawn in Y ms" for the clip on screen."""
+        parts = []
+        if clip.generation_ms is not None:
+            parts.append(f"sampled in {clip.generation_ms:.0f} ms")
+        if self.viewport.draw_ms is not None:
+            parts.append(f"drawn in {self.viewport.draw_ms:.0f} ms")
+        self.timing_label.setText(", ".join(parts))
 
     def _show_status(self, *_args) -> None:
         state = self.state
@@ -299,9 +330,24 @@ class MainWindow(QMainWindow):
         return self.state
 
     def _on_tab(self, index: int) -> None:
+        self._show_generation_dock(index != COMPARE_TAB)
         if index == COMPARE_TAB:
             self.show_compare()
         self._update_export_actions()
+
+    def _show_generation_dock(self, shown: bool) -> None:
+        """The Compare tab hides the Generation dock (its own seed and models drive what it
+        shows); the other tabs bring it back as it was."""
+        dock = self.generation_dock
+        if not shown and self._generation_dock_shown is None:
+            self._generation_dock_shown = dock.toggleViewAction().isChecked()
+            self._generation_dock_raised = dock.isVisible()  # not behind the Training tab
+            dock.hide()
+        elif shown and self._generation_dock_shown is not None:
+            dock.setVisible(self._generation_dock_shown)
+            if self._generation_dock_raised:
+                dock.raise_()
+            self._generation_dock_shown = None
 
     def show_compare(self) -> ComparePanel:
         """Switch to the Compare tab, building it (and its render window) the first time."""
@@ -319,6 +365,7 @@ class MainWindow(QMainWindow):
             panel.view.set_trails(self.trails_action.isChecked())
             panel.view.set_ghost(self.ghost_action.isChecked())
             panel.state.clip_changed.connect(lambda _clip: self._update_export_actions())
+            panel.playback_bar.fit_requested.connect(self.fit_view)
             self.compare_panel = panel
             if panel.generator.threaded:
                 panel.generator.generate_now()  # on the worker: the tab shows it when done
@@ -329,6 +376,24 @@ class MainWindow(QMainWindow):
         return self.compare_panel
 
     # --- view options -------------------------------------------------------------------
+
+    def fit_view(self) -> None:
+        """View → Fit view (F): the tab on screen's camera preset, fitted to its clip."""
+        if self.comparing and self.compare_panel is not None:
+            view = self.compare_panel.view
+            view.set_camera(view.camera_preset)
+        else:
+            self.viewport.fit_view()
+
+    def set_antialias(self, enabled: bool) -> None:
+        """View → Smooth edges: multisample anti-aliasing in the Generate tab's view."""
+        self.viewport.set_antialias(bool(enabled))
+
+    def _show_antialias(self, enabled: bool) -> None:
+        """The viewport chose its default (from the OpenGL renderer): tick to match."""
+        self.antialias_action.blockSignals(True)
+        self.antialias_action.setChecked(enabled)
+        self.antialias_action.blockSignals(False)
 
     def set_trails(self, enabled: bool) -> None:
         """View → Root trails, in both tabs; remembered in the settings."""
@@ -373,7 +438,7 @@ class MainWindow(QMainWindow):
 
     def show_shortcuts(self) -> ShortcutsDialog:
         if self.shortcuts_dialog is None:
-            rows = [(key, text) for key, text, _ in SHORTCUTS]
+            rows = [(key, text) for key, text, _ in SHORTCUTS] + [("F", "Fit view")]
             self.shortcuts_dialog = ShortcutsDialog(rows, self)
         self.shortcuts_dialog.show()
         self.shortcuts_dialog.raise_()
@@ -526,6 +591,8 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage("stopping the training and saving a checkpoint…")
             QApplication.processEvents()
             self.training_controller.stop_and_wait()
+        self._show_generation_dock(True)  # the saved layout is the Generate tab's
+        self.results_panel.close_runner()
         self.save_settings()
         self.clock.stop()
         self.generator.close()

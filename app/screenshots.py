@@ -1,9 +1,12 @@
 """Screenshots of the lab for the documentation: ``python -m app.screenshots OUT_DIR``.
 
-Opens the main window on the default 2-person model and writes three PNGs into
+Opens the main window on the default 2-person model and writes four PNGs into
 ``OUT_DIR``:
 
-* ``main_window.png``: the Generate tab playing a handshake (paused mid-clip);
+* ``main_window.png``: the Generate tab playing a handshake (paused mid-clip), the camera
+  fitted to the whole clip, the legend naming the actor and the partner;
+* ``group_5p.png``: the Generate tab on the default 5-person model (a gather), with its
+  legend of persons;
 * ``compare.png``: the Compare tab, a real handshake of the synthetic data set next to a
   generated one;
 * ``training_panel.png``: the Training dock after a 2-iteration run of a tiny model on a
@@ -38,6 +41,8 @@ from core.training import Trainer  # noqa: E402
 
 PERSONS = 2
 ACTION = "handshake"
+GROUP_PERSONS = 5
+GROUP_ACTION = "gather"
 WINDOW_SIZE = (1440, 900)
 TRAINING_TIMEOUT_S = 180.0
 
@@ -115,7 +120,20 @@ def take_screenshots(out_dir: Path, run_dir: Path) -> list[Path]:
         written.append(out_dir / "main_window.png")
         save(window, written[-1])
 
-        # 2. The Compare tab: real vs generated handshake.
+        # 2. The 5-person model: five colours and the legend that names them.
+        group = load_model(default_source(GROUP_PERSONS))
+        state.set_model(group, default_source(GROUP_PERSONS))
+        if GROUP_ACTION in group.class_names:
+            state.set_action(GROUP_ACTION)
+        window.generator.flush()
+        state.set_frame(min(45, state.num_frames - 1))
+        written.append(out_dir / "group_5p.png")
+        save(window, written[-1])
+        state.set_model(sampler, default_source(PERSONS))
+        state.set_action(ACTION if ACTION in sampler.class_names else sampler.class_names[0])
+        window.generator.flush()
+
+        # 3. The Compare tab: real vs generated handshake.
         panel = window.show_compare()
         panel.set_action(state.action)
         panel.refresh()
@@ -123,7 +141,7 @@ def take_screenshots(out_dir: Path, run_dir: Path) -> list[Path]:
         written.append(out_dir / "compare.png")
         save(window, written[-1])
 
-        # 3. The Training dock after a 2-iteration run.
+        # 4. The Training dock after a 2-iteration run.
         window.tabs.setCurrentIndex(GENERATE_TAB)
         window.training_dock.raise_()
         training = window.training_panel

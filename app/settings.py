@@ -1,8 +1,9 @@
 """What the lab remembers between sessions, on top of `QSettings`.
 
 The user's settings live under organisation ``ActFormerLab``, application ``ActFormer Lab``
-(`user_settings`); tests pass an INI file under a temporary folder (`ini_settings`), and a
-`LabSettings` without a `QSettings` keeps everything in memory (screenshot runs, which must
+(`user_settings`, an INI file: ``~/.config/ActFormerLab/ActFormer Lab.ini`` on Linux;
+``main.py --reset-settings`` clears it); tests pass an INI file under a temporary folder
+(`ini_settings`), and a `LabSettings` without a `QSettings` keeps everything in memory (screenshot runs, which must
 not depend on or change the user's settings).
 """
 
@@ -22,6 +23,15 @@ def user_settings() -> QSettings:
     return QSettings(
         QSettings.Format.IniFormat, QSettings.Scope.UserScope, ORGANISATION, APPLICATION
     )
+
+
+def reset_user_settings() -> str:
+    """Forget everything the lab remembers (``main.py --reset-settings``); returns the
+    settings file's path."""
+    store = user_settings()
+    store.clear()
+    store.sync()
+    return store.fileName()
 
 
 def ini_settings(path: str | os.PathLike) -> QSettings:

@@ -25,8 +25,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import torch
 from PySide6.QtCore import (
     QCoreApplication,
     QMutex,
@@ -38,13 +38,12 @@ from PySide6.QtCore import (
     Slot,
 )
 
-from core.training import (
-    TRAINING_STATE,
-    Progress,
-    Trainer,
-    TrainingConfig,
-    saved_training_settings,
-)
+if TYPE_CHECKING:  # core.training is imported when a run starts, not with the window
+    from core.training import Progress, Trainer, TrainingConfig
+
+# = core.training.TRAINING_STATE, spelled out so that the window imports no training code
+# (tests/test_startup.py checks that they agree)
+TRAINING_STATE = "training_state.safetensors"
 
 
 class TrainingStatus(StrEnum):
@@ -60,7 +59,11 @@ class TrainingRequest:
     """What the training panel asks for.
 
     ``resume`` continues the run in ``out_dir`` (its ``run.json`` gives the data, persons and
-    model; ``iterations`` is the new total). ``options`` go to `TrainingConfig` as they are.
+    model; ``iterations`` is the new total). ``options`` go to `TrainingConfig` as they are
+    (with the ``model`` kind's published settings underneath). ``model`` names the kind
+    (`core.models.kinds`); ``model_options`` are fields of its config for a new run (the
+    ablation switches: ``tokens``, ``positional_encoding``, ``interaction``,
+    ``shared_latent``).
     """
 
     out_dir: Path
@@ -73,10 +76,14 @@ class TrainingRequest:
     checkpoint_every: int = 500
     seed: int = 0
     options: dict = field(default_factory=dict)
+    model: str = "actformer"
+    model_options: dict = field(default_factory=dict)
 
     def training_config(self, **saved) -> TrainingConfig:
         """The run's `TrainingConfig`: ``saved`` (a resumed run's settings) overridden by the
         request's iterations, batch size, logging and checkpoint intervals."""
+        from core.training import TrainingConfig
+
         fields = dict(saved)
         fields.update(
             iterations=self.iterations,
@@ -86,10 +93,10 @@ class TrainingRequest:
         )
         fields.setdefault("seed", self.seed)
         fields.update(self.options)
-        return TrainingConfig(**fields)
+        return TrainingConfig.for_model(self.model, **fields)
 
 
-TrainerFactory = Callable[[TrainingRequest], Trainer]
+TrainerFactory = Callable[[TrainingRequest], "Trainer"]
 
 
 def read_run_info(out_dir: str | Path) -> dict:
@@ -113,12 +120,15 @@ def default_trainer_factory(request: TrainingRequest) -> Trainer:
     Where no recogniser or validation split fits the data, the run trains without scores
     and ``trainer.notes`` says why."""
     from core.data.dataset import load_dataset
-    from core.models.kinds import kind_of_description
+    from core.models.kinds import get_kind, kind_of_description
+    from core.training import Trainer, saved_training_settings
 
     if not request.resume:
         data = request.data
         dataset = load_dataset(data, request.persons, seed=0)
-        config, model, widths = request.training_config(), None, None
+        kind = get_kind(request.model)
+        config, widths = request.training_config(), None
+        model = kind.config_for(dataset, **request.model_options)
     else:
         info = read_run_info(request.out_dir)
         extra = info.get("extra", {})
@@ -138,7 +148,9 @@ def default_trainer_factory(request: TrainingRequest) -> Trainer:
         except (ValidationError, CheckpointError) as exc:
             notes.append(f"in-training evaluation is off: {exc}")
             config = replace(config, eval_every=0, keep_best=None)
-    trainer = Trainer(dataset, request.out_dir, config, model, widths, validation=validation)
+    trainer = Trainer(
+        dataset, request.out_dir, config, model, widths, validation=validation, model=kind.name
+    )
     trainer.notes.extend(notes)
     return trainer
 
@@ -168,7 +180,8 @@ def prepare_request(request: TrainingRequest) -> TrainingRequest:
         if not can_resume(folder):
             raise ValueError(f"{folder}: no training state to resume ({TRAINING_STATE})")
         info = read_run_info(folder)
-        return replace(request, persons=int(info.get("persons", request.persons)))
+        persons = int(info.get("persons", request.persons))
+        return replace(request, persons=persons, model=info.get("model", "actformer"))
     if (folder / TRAINING_STATE).exists():
         raise ValueError(f"{folder} already holds a run; resume it or choose another folder")
     if folder.exists() and not folder.is_dir():
@@ -243,6 +256,8 @@ class _Worker(QObject):
     def run(self) -> None:
         # this thread's own intra-op thread count, set before its first torch operation
         # (the count is per thread; a sample running at that moment must not decide it)
+        import torch
+
         torch.set_num_threads(os.cpu_count() or 1)
         trainer = None
         try:

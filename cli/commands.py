@@ -14,16 +14,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from cli.arguments import add_arguments_when_chosen, check_model_spec, seed_argument
 from cli.convert import add_convert_subcommand
 from cli.evaluation import add_evaluation_subcommands
 from cli.prepare import add_prepare_subcommand
-from core.checkpoint import CheckpointError
-from core.hardware import PRECISIONS
-from core.models.kernels import KERNELS
-from core.models.kinds import DEFAULT_KIND, KINDS, get_kind
-from core.motion import MotionFileError
-from core.prior import LengthScaleSpectrum
-from core.sampling import MotionSampler, SampleRequest
 
 USAGE_ERROR = 2
 DEFAULT_EMA_DECAY = 0.0  # off until it is shown to help (docs/training.md)
@@ -61,6 +55,11 @@ def _fields(kinds: str, name: str | None) -> dict[str, str | None]:
     return {kind: name for kind in kinds.split()}
 
 
+# the choices of the ablation switches (core.models.discriminator.POOLINGS and
+# core.models.generator.TOKENS; spelled out here so that --help imports no model code)
+DISCRIMINATOR_POOLINGS = ("concat", "avg", "max", "attention")
+GENERATOR_TOKENS = ("vector", "graphconv")
+
 # Grouped in --help by the kinds that take them, in this order.
 MODEL_FLAGS = (
     ModelFlag("--loss", _fields("actformer csgn", None), "GAN loss", choices=("hinge", "wgan-gp")),
@@ -75,7 +74,7 @@ MODEL_FLAGS = (
     ModelFlag(
         "--prior",
         _fields("actformer csgn", None),
-        "latent prior (gaussian: ablation)",
+        "latent prior (gaussian: white noise, the ablation of Table 3 (1))",
         choices=("gp", "gaussian"),
     ),
     ModelFlag(
@@ -85,19 +84,42 @@ MODEL_FLAGS = (
         float,
     ),
     ModelFlag(
+        "--discriminator-pooling",
+        _fields("actformer csgn", None),
+        "the discriminator sees the persons concatenated (concat), or each person alone "
+        "with shared weights, their features pooled by avg, max or attention (Table 4 "
+        "(5)-(7)); needs --persons > 1",
+        choices=DISCRIMINATOR_POOLINGS,
+    ),
+    ModelFlag(
         "--positional-encoding",
         _fields("actformer", "positional_encoding"),
-        "ablation (Table 4)",
+        "the generator's positional encodings: learnable temporal ⊕ person (factored), "
+        "learnable per token (independent: Table 4 (9), needs --persons > 1) or fixed "
+        "sine/cosine (sinusoidal: Table 3 (3), Table 4 (8))",
         choices=("factored", "independent", "sinusoidal"),
     ),
     ModelFlag(
         "--interaction",
         _fields("actformer", "interaction"),
-        "ablation (Table 5)",
+        "persons as tokens mixed by I-Formers (iformer), or concatenated in one token per "
+        "step (concat: Table 5 (2), needs --persons > 1)",
         choices=("iformer", "concat"),
     ),
     ModelFlag(
-        "--unshared-latent", _fields("actformer", "shared_latent"), "one z per person", invert=True
+        "--unshared-latent",
+        _fields("actformer", "shared_latent"),
+        "one latent sequence per person instead of one shared (Table 5 (1); needs --persons "
+        "> 1 and --interaction iformer)",
+        invert=True,
+    ),
+    ModelFlag(
+        "--generator-tokens",
+        _fields("actformer", "tokens"),
+        "tokens as pose vectors (vector), or skeleton graphs built by graph upsampling and "
+        "decoded by a graph convolution, the T-Former kept (graphconv: Table 3 (2); needs a "
+        "skeleton graph with a coarsening pyramid)",
+        choices=GENERATOR_TOKENS,
     ),
     ModelFlag(
         "--kl-weight", _fields("action2motion actor", "kl_weight"), "weight of the KL term", float
@@ -142,11 +164,18 @@ MODEL_FLAGS = (
     ModelFlag("--kernel", _fields("csgn", "kernel"), "temporal kernel (odd)", int),
 )
 # what the TrainingConfig flags mean when not given
-TRAINING_DEFAULTS = {"loss": "hinge", "prior": "gp", "d_filter_norm": "per-joint"}
+TRAINING_DEFAULTS = {
+    "loss": "hinge",
+    "prior": "gp",
+    "d_filter_norm": "per-joint",
+    "discriminator_pooling": "concat",
+}
 
 
 def _flag_default(flag: ModelFlag) -> str:
     """``default X`` (or ``default X for a, Y for b``) from the kinds' published configs."""
+    from core.models.kinds import get_kind
+
     values = {}
     for kind, name in flag.fields.items():
         if name is None:
@@ -162,6 +191,8 @@ def _flag_default(flag: ModelFlag) -> str:
 
 
 def _add_model_flags(t: argparse.ArgumentParser) -> None:
+    from core.models.kinds import KINDS
+
     groups: dict[tuple[str, ...], argparse._ArgumentGroup] = {}
     for flag in MODEL_FLAGS:
         if flag.kinds not in groups:
@@ -197,12 +228,49 @@ def model_flags_given(args: argparse.Namespace, kind: str) -> tuple[dict, dict]:
     return model, training
 
 
+def _run_persons(info: dict, persons: int) -> int:
+    """The persons a run trains: a resumed run's own, else ``--persons``."""
+    return int(info.get("persons", persons)) if info else persons
+
+
+def check_ablation_flags(model: dict, training: dict, persons: int) -> None:
+    """`UsageError` (one line naming both flags) for ablation switches that contradict each
+    other or the person count. ``model``/``training``: `model_flags_given`'s fields."""
+    if persons == 1:
+        one = f"--persons {persons}"
+        if model.get("shared_latent") is False:
+            raise UsageError(f"--unshared-latent needs several persons, not {one}")
+        if training.get("discriminator_pooling", "concat") != "concat":
+            pooling = training["discriminator_pooling"]
+            raise UsageError(
+                f"--discriminator-pooling {pooling} pools over persons; it needs several, not {one}"
+            )
+        if model.get("interaction") == "concat":
+            raise UsageError(
+                f"--interaction concat concatenates persons; it needs several, not {one}"
+            )
+        if model.get("positional_encoding") == "independent":
+            raise UsageError(
+                f"--positional-encoding independent differs from factored only for several "
+                f"persons, not {one}"
+            )
+    if model.get("shared_latent") is False and model.get("interaction") == "concat":
+        raise UsageError(
+            "--unshared-latent contradicts --interaction concat: concatenated persons share one "
+            "token stream, hence one latent"
+        )
+    if training.get("prior") == "gaussian" and training.get("single_length_scale") is not None:
+        raise UsageError(
+            "--single-length-scale contradicts --prior gaussian: white noise has no length-scale"
+        )
+
+
 def add_subcommands(sub: argparse._SubParsersAction) -> None:
     s = sub.add_parser("sample", help="generate one clip to the project's .npz motion file")
     s.add_argument("--checkpoint", default="default", help="'default' or a model .safetensors")
     s.add_argument("--action", required=True, help="action name (see 'actions')")
     s.add_argument("--persons", type=int, default=None, help="number of persons (default 1)")
-    s.add_argument("--seed", type=int, default=0, help="0..2^31-1")
+    s.add_argument("--seed", type=seed_argument, default=0, help="0..2^31-1")
     scales = s.add_mutually_exclusive_group()
     scales.add_argument("--length-scales", type=float, nargs=3, metavar=("MIN", "MAX", "MULT"),
                         help="a GP length-scale spectrum (default: the model's own)")  # fmt: skip
@@ -213,6 +281,25 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     s.set_defaults(func=cmd_sample)
 
     t = sub.add_parser("train", help="train a model (ActFormer or a baseline) on a dataset")
+    add_arguments_when_chosen(sub, t, _add_train_arguments)  # they import torch
+    t.set_defaults(func=cmd_train)
+    t.error = _one_line_error(t)  # type: ignore[method-assign]
+
+    a = sub.add_parser("actions", help="list the actions a checkpoint knows")
+    a.add_argument("--checkpoint", default="default")
+    a.add_argument("--persons", type=int, default=1, help="which default model (with 'default')")
+    a.set_defaults(func=cmd_actions)
+
+    add_convert_subcommand(sub)
+    add_evaluation_subcommands(sub)
+    add_prepare_subcommand(sub)
+
+
+def _add_train_arguments(t: argparse.ArgumentParser) -> None:
+    from core.hardware import PRECISIONS
+    from core.models.kernels import KERNELS
+    from core.models.kinds import KINDS
+
     t.add_argument("--model", choices=tuple(KINDS), default=None,
                    help="model kind (default actformer; --resume keeps the run's own)")  # fmt: skip
     t.add_argument("--data", default="synthetic", help="'synthetic' or a prepared dataset")
@@ -227,7 +314,7 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--lr", type=float, default=None,
                    help="Adam learning rate (default: the model's published one); betas are "
                    "(0, 0.999) for GAN kinds, (0.9, 0.999) for VAE kinds")  # fmt: skip
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seed", type=seed_argument, default=0, help="0..2^31-1")
     t.add_argument("--checkpoint-every", type=int, default=500)
     t.add_argument("--log-every", type=int, default=10)
     t.add_argument("--sqrt-class-sampling", action="store_true")
@@ -270,17 +357,6 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
                          help="validation split: 'auto' (synthetic: data seed 2; a cache: its "
                          "'val' split) or a --data spec")  # fmt: skip
     _add_model_flags(t)
-    t.set_defaults(func=cmd_train)
-    t.error = _one_line_error(t)  # type: ignore[method-assign]
-
-    a = sub.add_parser("actions", help="list the actions a checkpoint knows")
-    a.add_argument("--checkpoint", default="default")
-    a.add_argument("--persons", type=int, default=1, help="which default model (with 'default')")
-    a.set_defaults(func=cmd_actions)
-
-    add_convert_subcommand(sub)
-    add_evaluation_subcommands(sub)
-    add_prepare_subcommand(sub)
 
 
 def _one_line_error(parser: argparse.ArgumentParser):
@@ -296,7 +372,7 @@ def _one_line_error(parser: argparse.ArgumentParser):
 def run_subcommand(args: argparse.Namespace) -> int:
     try:
         return args.func(args)
-    except (UsageError, CheckpointError, MotionFileError, ValueError, OSError) as exc:
+    except (UsageError, ValueError, OSError) as exc:  # CheckpointError, MotionFileError...
         print(f"error: {exc}", file=sys.stderr)
         return USAGE_ERROR
 
@@ -314,6 +390,10 @@ def cmd_sample(args: argparse.Namespace) -> int:
     if out.suffix != ".npz":
         raise UsageError(f"{out}: output must be a .npz file")
     _check_writable(out)
+    check_model_spec(args.checkpoint, args.persons)
+    from core.prior import LengthScaleSpectrum
+    from core.sampling import MotionSampler, SampleRequest
+
     if args.length_scales:
         length_scales = LengthScaleSpectrum(*args.length_scales)
     else:
@@ -330,6 +410,9 @@ def cmd_sample(args: argparse.Namespace) -> int:
 
 
 def cmd_actions(args: argparse.Namespace) -> int:
+    check_model_spec(args.checkpoint, args.persons)
+    from core.sampling import MotionSampler
+
     sampler = MotionSampler.from_spec(args.checkpoint, args.persons)
     for i, name in enumerate(sampler.class_names):
         print(f"{i}\t{name}")
@@ -352,7 +435,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     import torch.distributed as dist
     from tqdm import tqdm
 
+    from core.checkpoint import CheckpointError
     from core.data.dataset import load_dataset
+    from core.models.kinds import DEFAULT_KIND, get_kind
     from core.training import TRAINING_STATE, Trainer, TrainingConfig, saved_training_settings
 
     if args.threads:
@@ -369,6 +454,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise UsageError(f"--model {args.model}: the run in {out} trains --model {kind_name}")
     kind = get_kind(kind_name)
     model_fields, training_fields = model_flags_given(args, kind.name)
+    check_ablation_flags(model_fields, training_fields, _run_persons(info, args.persons))
     distributed = int(os.environ.get("WORLD_SIZE", "1")) > 1
     if distributed:
         backend = "nccl" if torch.cuda.is_available() and args.device != "cpu" else "gloo"
@@ -396,7 +482,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         published = kind.training
         ablations = {
             name: training_fields.get(name, saved.get(name, TRAINING_DEFAULTS.get(name)))
-            for name in ("loss", "prior", "single_length_scale")
+            for name in ("loss", "prior", "single_length_scale", "discriminator_pooling")
         }
         iterations = published.get("iterations", 20000)
         config = TrainingConfig.for_model(
@@ -428,7 +514,15 @@ def cmd_train(args: argparse.Namespace) -> int:
                 raise UsageError(f"{out / 'run.json'}: {kind.config_key}: {exc}") from None
             model_config = replace(model_config, **model_fields)
         else:
-            model_config = kind.config_for(dataset, **model_fields)
+            try:
+                model_config = kind.config_for(dataset, **model_fields)
+            except ValueError as exc:
+                if model_fields.get("tokens") != "graphconv":
+                    raise
+                raise UsageError(
+                    f"--generator-tokens graphconv with --data {args.data}: {exc}"
+                ) from None
+
         validation = None
         if config.eval_every:
             from core.validation import ValidationError, validation_for

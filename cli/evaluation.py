@@ -14,6 +14,8 @@ import os
 import sys
 from pathlib import Path
 
+from cli.arguments import check_model_spec, seed_argument
+
 
 class EvaluationUsageError(ValueError):
     """Bad command-line input (a ValueError, so ``cli.commands.run_subcommand`` reports it)."""
@@ -44,7 +46,7 @@ def add_evaluation_subcommands(sub: argparse._SubParsersAction) -> None:
         help="batches per epoch (default: training clips / batch; raise it for a few long "
         "clips, e.g. windows / batch)",
     )
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seed", type=seed_argument, default=0, help="0..2^31-1")
     t.add_argument(
         "--dropout",
         type=float,
@@ -93,7 +95,7 @@ def add_evaluation_subcommands(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--persons", type=int, default=None, help="persons (selects the default model)")
     e.add_argument("--per-class", type=int, default=100)
     e.add_argument("--repeats", type=int, default=20)
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--seed", type=seed_argument, default=0, help="0..2^31-1")
     e.add_argument("--batch", type=int, default=256)
     e.add_argument("--no-progress", action="store_true")
     e.add_argument("--threads", type=int, default=None, help="torch CPU threads")
@@ -161,10 +163,6 @@ def _resolve_recognizer(spec: str, persons: int):
 
 
 def cmd_train_recognizer(args: argparse.Namespace) -> int:
-    import torch
-
-    from core.recognition import RecognitionConfig, recognizer_output_path, train_recognizer
-
     if args.persons < 1:
         raise EvaluationUsageError(f"--persons must be ≥ 1, got {args.persons}")
     if args.epochs < 0 or args.batch < 1:
@@ -181,6 +179,10 @@ def cmd_train_recognizer(args: argparse.Namespace) -> int:
         raise EvaluationUsageError(f"{out}: {folder} exists and is not a folder")
     probe = folder if folder.exists() else folder.parent
     _check_writable_folder(probe if str(probe) else Path("."), out)
+    import torch
+
+    from core.recognition import RecognitionConfig, recognizer_output_path, train_recognizer
+
     if args.threads:
         torch.set_num_threads(args.threads)
     train, test = _real_datasets(args.data, args.persons)
@@ -205,6 +207,13 @@ def cmd_train_recognizer(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    if out.suffix != ".json":
+        raise EvaluationUsageError(f"{out}: the report must be a .json file")
+    _check_writable_folder(out.parent if str(out.parent) else Path("."), out)
+    if args.per_class < 2 or args.repeats < 1 or args.batch < 1:
+        raise EvaluationUsageError("--per-class must be ≥ 2, --repeats and --batch ≥ 1")
+    check_model_spec(args.checkpoint, args.persons)
     import torch
 
     from core.atomic import write_text_atomic
@@ -212,12 +221,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from core.recognition import default_recognizer_path, load_recognizer
     from core.sampling import MotionSampler
 
-    out = Path(args.out)
-    if out.suffix != ".json":
-        raise EvaluationUsageError(f"{out}: the report must be a .json file")
-    _check_writable_folder(out.parent if str(out.parent) else Path("."), out)
-    if args.per_class < 2 or args.repeats < 1 or args.batch < 1:
-        raise EvaluationUsageError("--per-class must be ≥ 2, --repeats and --batch ≥ 1")
     if args.threads:
         torch.set_num_threads(args.threads)
     sampler = MotionSampler.from_spec(args.checkpoint, args.persons)

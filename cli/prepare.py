@@ -3,15 +3,19 @@
 The flags come from the registered data sources (`core.data.sources`): ``--dataset`` lists
 them, and each source's declared options become flags, grouped by the sources that take
 them. An option that several sources declare is one flag; its help names each source's
-meaning where they differ.
+meaning where they differ. Reading the declarations imports the reader modules (torch),
+so ``main.py`` adds these flags only once ``prepare`` is chosen (`cli.arguments.Subcommands`).
 """
 
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
-from core.data.prepare import preparable_sources, prepare
-from core.data.sources import DataSource, Option
+from cli.arguments import add_arguments_when_chosen
+
+if TYPE_CHECKING:
+    from core.data.sources import DataSource, Option
 
 
 def _per_source(texts: dict[str, str | None]) -> str | None:
@@ -58,13 +62,21 @@ def _add_option(group, option: Option, help_text: str | None) -> None:
 
 
 def add_prepare_subcommand(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    sources = preparable_sources()
     p = sub.add_parser(
         "prepare",
         help="convert a dataset release once into a training cache",
         description="Convert a dataset release into a cache folder (one .npz per split + "
         "manifest.json); see docs/datasets.md for the layouts read.",
     )
+    p.set_defaults(func=cmd_prepare)
+    add_arguments_when_chosen(sub, p, _add_prepare_arguments)
+    return p
+
+
+def _add_prepare_arguments(p: argparse.ArgumentParser) -> None:
+    from core.data.prepare import preparable_sources
+
+    sources = preparable_sources()
     p.add_argument("--dataset", required=True, choices=tuple(sources),
                    help="; ".join(f"{n}: {s.description}" for n, s in sources.items()))  # fmt: skip
     p.add_argument("--source", required=True,
@@ -82,11 +94,11 @@ def add_prepare_subcommand(sub: argparse._SubParsersAction) -> argparse.Argument
             groups[owners] = p.add_argument_group(", ".join(owners))
         help_text = _per_source({name: option.help for name, option in declared})
         _add_option(groups[owners], declared[0][1], help_text)
-    p.set_defaults(func=cmd_prepare)
-    return p
 
 
 def cmd_prepare(args: argparse.Namespace) -> int:
+    from core.data.prepare import preparable_sources, prepare
+
     source = preparable_sources()[args.dataset]
     options = {o.name: getattr(args, o.name) for o in source.options}
     result = prepare(args.dataset, args.source, args.out, args.persons, args.split,

@@ -7,14 +7,17 @@ with exit status 2.
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
+
+from cli.arguments import check_model_spec, seed_argument
 
 
 def add_subcommands(sub: argparse._SubParsersAction) -> None:
     m = sub.add_parser("montage", help="PNG of frames per action (generated, optionally real)")
     m.add_argument("--checkpoint", default="default")
     m.add_argument("--persons", type=int, default=1)
-    m.add_argument("--seed", type=int, default=0)
+    m.add_argument("--seed", type=seed_argument, default=0, help="0..2^31-1 (row i: seed + i)")
     m.add_argument("--frames", type=int, default=6, help="frames per row")
     m.add_argument("--real", action="store_true", help="add a real clip next to each row")
     m.add_argument(
@@ -36,7 +39,7 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--checkpoint", default="default", help="'default' or a model .safetensors")
     r.add_argument("--action", required=True, help="action name or index (see 'actions')")
     r.add_argument("--persons", type=int, default=None, help="persons (picks the default model)")
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--seed", type=seed_argument, default=0, help="0..2^31-1")
     r.add_argument("--frames", type=int, default=None, help="clip length (default: the model's)")
     r.add_argument("--size", default="640x480", help="WIDTHxHEIGHT in pixels")
     r.add_argument("--fps", type=float, default=None, help="playback rate (default: the clip's)")
@@ -46,7 +49,30 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=cmd_render)
 
 
+def quiet_headless_vtk() -> None:
+    """Before VTK is imported: without a display, render through EGL at once (instead of
+    VTK trying X first and warning "bad X server connection"), and keep VTK's warnings off
+    stderr (errors still show)."""
+    if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    from vtkmodules.vtkCommonCore import vtkLogger
+
+    vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)
+
+
+def _check_output(out: Path, suffixes: tuple[str, ...], expected: str) -> None:
+    """Before any heavy import: the output's suffix and folder, or ValueError naming it."""
+    if out.suffix.lower() not in suffixes:
+        raise ValueError(f"{out}: {expected}")
+    folder = out.parent if str(out.parent) else Path(".")
+    if not folder.is_dir():
+        raise ValueError(f"{out}: output folder {folder} does not exist")
+
+
 def cmd_montage(args: argparse.Namespace) -> int:
+    _check_output(Path(args.out), (".png",), "the montage must be a .png file")
+    check_model_spec(args.checkpoint, args.persons)
+    quiet_headless_vtk()
     import numpy as np
 
     from core.sampling import MotionSampler, SampleRequest
@@ -100,6 +126,10 @@ def _real_clips(data: str, sampler):
 
 
 def cmd_plot_training(args: argparse.Namespace) -> int:
+    for spec in args.runs:  # before matplotlib is imported
+        path = Path(spec.rpartition("=")[2])
+        if not (path / "metrics.jsonl" if path.is_dir() else path).is_file():
+            raise ValueError(f"{path}: neither a run folder with metrics.jsonl nor such a file")
     from viewers.training_plot import plot_runs, read_metrics
 
     runs = {}
@@ -115,11 +145,9 @@ def cmd_plot_training(args: argparse.Namespace) -> int:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    import os
-
-    if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
-        # Headless: go straight to EGL instead of VTK trying (and warning about) X first.
-        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    _check_output(Path(args.out), (".mp4", ".gif"), "the video must be a .mp4 or .gif file")
+    check_model_spec(args.checkpoint, args.persons)
+    quiet_headless_vtk()
     from core.sampling import MotionSampler, SampleRequest
     from viewers.video import VideoSettings, check_settings, parse_size, video_format, write_video
 

@@ -33,6 +33,8 @@ refused (`EvaluationError`, naming both).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import torch
 
@@ -53,6 +55,11 @@ from core.representations import limbs_to_joints
 DIVERSITY_PAIRS = 200
 MULTIMODALITY_PAIRS = 20
 MEMORISATION_PER_CLASS = 20  # queries per class and set for the nearest-training-clip check
+
+# ``(stage, done, total)`` after each step of an evaluation: stage "generating" (samples),
+# "features" (samples and real windows), "memorisation" (0 or 1 of 1). A callback that
+# raises stops the evaluation (the exception propagates).
+ProgressCallback = Callable[[str, int, int], None]
 
 
 class EvaluationError(ValueError):
@@ -129,8 +136,9 @@ def _bar(total: int, desc: str, progress: bool):
 
 @torch.no_grad()
 def generate_samples(
-    sampler, per_class: int, seed: int = 0, batch_size: int = 256, progress: bool = False
-) -> tuple[torch.Tensor, np.ndarray, np.ndarray]:
+    sampler, per_class: int, seed: int = 0, batch_size: int = 256, progress: bool = False,
+    on_progress: ProgressCallback | None = None,
+) -> tuple[torch.Tensor, np.ndarray, np.ndarray]:  # fmt: skip
     """``per_class`` generator outputs per class in the model representation.
 
     Returns:
@@ -147,6 +155,8 @@ def generate_samples(
             z = sampler.latents([int(s) for s in seeds[start : start + batch_size]])
             outputs.append(sampler.generator(z, lab).detach().float().cpu())
             bar.update(lab.shape[0])
+            if on_progress is not None:
+                on_progress("generating", min(start + batch_size, total), total)
     return torch.cat(outputs), labels, seeds
 
 
@@ -218,11 +228,14 @@ def evaluate(
     batch_size: int = 256,
     progress: bool = False,
     training: MotionDataset | None = None,
+    on_progress: ProgressCallback | None = None,
 ) -> dict:
     """All metrics for ``sampler`` (a `MotionSampler` or any object with ``class_names``,
     ``persons``, ``skeleton``, ``latents(seeds)`` and ``generator(z, labels)`` returning
     ``(n, P, T, V, C)``) against ``real``, plus the real-vs-real reference, plus the
-    memorisation check against ``training`` when it is given. JSON-able."""
+    memorisation check against ``training`` when it is given. JSON-able. ``on_progress``
+    hears of each step (`ProgressCallback`)."""
+    report = on_progress or (lambda _stage, _done, _total: None)
     if per_class < 2 or repeats < 1:
         raise EvaluationError(f"per_class must be ≥ 2 and repeats ≥ 1 (got {per_class}, {repeats})")
     check_compatible(sampler, recognizer)
@@ -230,7 +243,9 @@ def evaluate(
     if single_person_recognizer is not None:
         _check_single(single_person_recognizer, sampler)
     class_names = tuple(sampler.class_names)
-    generated, gen_labels, seeds = generate_samples(sampler, per_class, seed, batch_size, progress)
+    generated, gen_labels, seeds = generate_samples(
+        sampler, per_class, seed, batch_size, progress, on_progress
+    )
     expected = (recognizer.config.vertices, recognizer.config.channels)
     if generated.dim() != 5 or tuple(generated.shape[3:]) != expected:
         raise EvaluationError(
@@ -251,11 +266,15 @@ def evaluate(
                     "class are needed)"
                 )
 
-    with _bar(len(generated) + len(windows), "features", progress) as bar:
+    featured = len(generated) + len(windows)
+    with _bar(featured, "features", progress) as bar:
+        report("features", 0, featured)
         gen_f, gen_logits = recognizer.features_and_logits(generated, batch_size)
         bar.update(len(generated))
+        report("features", len(generated), featured)
         real_f, real_logits = recognizer.features_and_logits(windows, batch_size)
         bar.update(len(windows))
+        report("features", featured, featured)
     agg_gen = agg_real = None
     if single_person_recognizer is not None:
         agg_gen = max_pool_persons(single_person_recognizer.per_person_features(generated))
@@ -292,9 +311,11 @@ def evaluate(
         if training.representation != "limbs":
             notes.append(f"memorisation check skipped: {training.representation} clips")
         else:
+            report("memorisation", 0, 1)
             memorisation = memorisation_check(
                 training, generated, gen_labels, windows[sample_idx], window_labels[sample_idx]
             )
+            report("memorisation", 1, 1)
     return {
         "generator": getattr(sampler, "source", "") or "(in memory)",
         "recognizer": recognizer.source or "(in memory)",

@@ -6,6 +6,7 @@ Y up, ``fps``, ``joint_names``, ``parents``, ``action`` and ``seed`` (``-1`` whe
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from core.atomic import atomic_path
+from core.npz import read_npz
 from core.skeleton import Skeleton
 
 
@@ -77,41 +79,84 @@ class Motion:
 
     @classmethod
     def load_npz(cls, path: str | os.PathLike) -> Motion:
-        """Read the project's motion file (no pickles are ever loaded)."""
+        """Read the project's motion file (no pickles are ever loaded). Every field is read
+        and checked here (`core.npz.read_npz`): any damage raises `MotionFileError` naming
+        the file and the field."""
         path = Path(path)
+        data = read_npz(path, MotionFileError, _REQUIRED, _OPTIONAL, "motion file (.npz)")
+        joints = data["joints"]
+        if joints.dtype.kind not in "fiu" or joints.ndim != 4 or joints.shape[-1] != 3:
+            raise MotionFileError(f"{path}: field 'joints': expected (persons, frames, joints, 3) "
+                                  f"numbers, got {joints.dtype} {joints.shape}")  # fmt: skip
+        if joints.shape[0] < 1 or joints.shape[1] < 1:
+            raise MotionFileError(f"{path}: field 'joints': expected at least one person and "
+                                  f"one frame, got shape {joints.shape}")  # fmt: skip
+        with np.errstate(all="ignore"):
+            joints = joints.astype(np.float32)
+        if not np.isfinite(joints).all():
+            raise MotionFileError(f"{path}: field 'joints': expected finite float32 positions "
+                                  "(NaN, infinite or too large values found)")  # fmt: skip
+        names = data["joint_names"]
+        if names.dtype.kind not in "US" or names.ndim != 1:
+            raise MotionFileError(f"{path}: field 'joint_names': expected a list of names, got "
+                                  f"{names.dtype} {names.shape}")  # fmt: skip
+        parents = data["parents"]
+        if parents.dtype.kind not in "iu" or parents.ndim != 1:
+            raise MotionFileError(f"{path}: field 'parents': expected a list of integers, got "
+                                  f"{parents.dtype} {parents.shape}")  # fmt: skip
+        name = _scalar_text(data, "skeleton_name", path) or "custom"
+        names = tuple(str(n) for n in names.tolist())
+        parents = tuple(int(p) for p in parents.tolist())
         try:
-            data = np.load(path, allow_pickle=False)
-        except FileNotFoundError:
-            raise MotionFileError(f"{path}: file not found") from None
-        except Exception as exc:  # noqa: BLE001 - numpy raises many types for bad zips
-            raise MotionFileError(f"{path}: not a readable .npz file ({exc})") from None
-        with data:
-            for key in ("joints", "joint_names", "parents"):
-                if key not in data.files:
-                    raise MotionFileError(
-                        f"{path}: missing field {key!r}; expected joints, fps, joint_names, parents"
-                    )
-            names = tuple(str(n) for n in data["joint_names"])
-            parents = tuple(int(p) for p in data["parents"])
-            name = str(data["skeleton_name"]) if "skeleton_name" in data.files else "custom"
-            try:
-                skeleton = Skeleton(name, names, parents)
-            except ValueError as exc:
-                raise MotionFileError(f"{path}: field 'parents': {exc}") from None
-            from core.skeleton import BUILTIN_SKELETONS
+            skeleton = Skeleton(name, names, parents)
+        except ValueError as exc:
+            raise MotionFileError(f"{path}: field 'parents': {exc}") from None
+        from core.skeleton import BUILTIN_SKELETONS
 
-            builtin = BUILTIN_SKELETONS.get(name)
-            if builtin is not None and builtin.parents == parents and builtin.joint_names == names:
-                skeleton = builtin
-            seed = int(data["seed"]) if "seed" in data.files else -1
-            action = str(data["action"]) if "action" in data.files else ""
-            try:
-                return cls(
-                    joints=data["joints"],
-                    skeleton=skeleton,
-                    fps=float(data["fps"]) if "fps" in data.files else 30.0,
-                    action=action or None,
-                    seed=None if seed < 0 else seed,
-                )
-            except ValueError as exc:
-                raise MotionFileError(f"{path}: field 'joints': {exc}") from None
+        builtin = BUILTIN_SKELETONS.get(name)
+        if builtin is not None and builtin.parents == parents and builtin.joint_names == names:
+            skeleton = builtin
+        seed = _scalar_number(data, "seed", path, "iu", -1)
+        if not -1 <= seed < 2**63:
+            raise MotionFileError(f"{path}: field 'seed': expected an integer ≥ -1, got {seed}")
+        fps = float(_scalar_number(data, "fps", path, "fiu", 30.0))
+        if not (math.isfinite(fps) and 0 < fps <= MAX_FPS):
+            raise MotionFileError(f"{path}: field 'fps': expected a number in (0, {MAX_FPS}], "
+                                  f"got {fps}")  # fmt: skip
+        action = _scalar_text(data, "action", path)
+        try:
+            return cls(
+                joints=joints,
+                skeleton=skeleton,
+                fps=fps,
+                action=action or None,
+                seed=None if seed < 0 else int(seed),
+            )
+        except ValueError as exc:
+            raise MotionFileError(f"{path}: field 'joints': {exc}") from None
+
+
+MAX_FPS = 10_000.0
+_REQUIRED = ("joints", "joint_names", "parents")
+_OPTIONAL = ("fps", "skeleton_name", "action", "seed")
+
+
+def _scalar_text(data: dict, key: str, path: Path) -> str:
+    if key not in data:
+        return ""
+    value = data[key]
+    if value.dtype.kind not in "US" or value.shape != ():
+        raise MotionFileError(f"{path}: field {key!r}: expected one string, got {value.dtype} "
+                              f"{value.shape}")  # fmt: skip
+    text = value.item()
+    return text.decode("latin-1") if isinstance(text, bytes) else str(text)
+
+
+def _scalar_number(data: dict, key: str, path: Path, kinds: str, default):
+    if key not in data:
+        return default
+    value = data[key]
+    if value.dtype.kind not in kinds or value.size != 1:
+        raise MotionFileError(f"{path}: field {key!r}: expected one number, got {value.dtype} "
+                              f"{value.shape}")  # fmt: skip
+    return value.reshape(()).item()

@@ -18,12 +18,18 @@ import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from core.checkpoint import CheckpointError, load_model_files
+from core.checkpoint import CheckpointError, check_config_fits, load_model_files, one_line
+from core.input_checks import (  # the torch-free checks, shared with the front-ends
+    DEFAULT_MODELS as DEFAULT_MODELS,
+)
+from core.input_checks import MAX_SEED as MAX_SEED
+from core.input_checks import RESOURCES as RESOURCES
+from core.input_checks import SamplingError, check_seed, default_model_path
+from core.input_checks import available_default_persons as available_default_persons
 from core.models.kernels import prepare_for_sampling
 from core.models.kinds import (
     Body,
@@ -41,28 +47,10 @@ from core.representations import (
 )
 from core.skeleton import BUILTIN_SKELETONS, Skeleton
 
-RESOURCES = Path(__file__).resolve().parent.parent / "resources"
-DEFAULT_MODELS = {p: RESOURCES / f"actformer_synthetic_{p}p.safetensors" for p in (1, 2, 3, 4, 5)}
-
-
-MAX_SEED = 2**31 - 1
 # Requests of at most this many samples run on one intra-op thread (see `sampling_threads`).
 SMALL_REQUEST_SAMPLES = 8
 
 LengthScales = LengthScaleSpectrum | float | None
-
-
-class SamplingError(ValueError):
-    """A request the model cannot serve (unknown action, person count, length-scales...)."""
-
-
-def check_seed(seed: int, name: str = "seed") -> int:
-    """``seed`` as an int in 0..2^31-1; raises `SamplingError` naming the field otherwise."""
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise SamplingError(f"{name} must be an integer, got {seed!r}")
-    if not 0 <= int(seed) <= MAX_SEED:
-        raise SamplingError(f"{name} must be between 0 and {MAX_SEED}, got {seed}")
-    return int(seed)
 
 
 def grid_seeds(seed: int, count: int) -> tuple[int, ...]:
@@ -187,20 +175,6 @@ def sampling_threads(threads: int | None) -> Iterator[None]:
         torch.set_num_threads(previous)
 
 
-def default_model_path(persons: int) -> Path:
-    available = [p for p, path in DEFAULT_MODELS.items() if path.exists()]
-    if persons not in available:
-        raise SamplingError(
-            f"no default model for {persons} person(s); default models exist for "
-            f"{', '.join(map(str, available)) or 'none'}"
-        )
-    return DEFAULT_MODELS[persons]
-
-
-def available_default_persons() -> list[int]:
-    return [p for p, path in DEFAULT_MODELS.items() if path.exists()]
-
-
 def bake_spectral_norm(module: torch.nn.Module) -> torch.nn.Module:
     """`prepare_for_sampling` on the fast kernels: spectral norms baked in, q/k/v fused."""
     return prepare_for_sampling(module, "fast")
@@ -275,13 +249,16 @@ class MotionSampler:
             skeleton = BUILTIN_SKELETONS.get(skeleton.name, skeleton)
             rest = (info.get("extra") or {}).get("rest_joints")
             body = Body.of(skeleton, info["bone_lengths"], rest)
+            check_config_fits(info[kind.config_key], tensors, str(path))  # before building
             with torch.random.fork_rng(devices=[]):  # the fresh weights are overwritten
                 generator = kind.build(config, body)
             generator.load_state_dict(tensors)
             for key in ("class_names", "skeleton", "fps", "bone_lengths"):
                 info[key]  # noqa: B018 - presence check
-        except (KeyError, TypeError, RuntimeError, ValueError) as exc:
-            raise CheckpointError(f"{path}: model does not match its description ({exc})") from None
+        except (KeyError, TypeError, RuntimeError, ValueError, IndexError, OverflowError) as exc:
+            raise CheckpointError(
+                f"{path}: model does not match its description ({one_line(exc)})"
+            ) from None
         return cls(generator, info, source=str(path))
 
     @classmethod
@@ -421,6 +398,9 @@ class MotionSampler:
                 metadata = [{"seed_b": b, "blend": blend} for b in seeds_b]
             labels = torch.full((len(request.seeds),), index, dtype=torch.int64)
             joints = self.decode(z, labels)[:, :, : request.frames or self.config.frames]
+        if not np.isfinite(joints).all():  # finite but huge weights can still overflow
+            raise SamplingError(f"{self.source or 'this model'}: the model produced NaN or "
+                                "infinite joints")  # fmt: skip
         return [
             Motion(j, self.skeleton, self.fps, self.class_names[index], int(s), metadata=m)
             for j, s, m in zip(joints, request.seeds, metadata, strict=True)

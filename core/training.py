@@ -30,19 +30,21 @@ import torch.distributed as dist
 import torch.nn.functional as F
 from torch.nn.parallel import DistributedDataParallel
 
+from core import schema
 from core.atomic import remove_stale_temporaries, write_text_atomic
 from core.checkpoint import (
     CheckpointError,
     flatten_state,
-    load_tensors,
+    load_training_state,
+    one_line,
     save_model,
     save_tensors,
-    unflatten_state,
 )
 from core.data.dataset import MotionDataset
 from core.data.windows import WindowSampler
 from core.ema import WeightAverage, refresh_spectral_norms
 from core.hardware import PRECISIONS, PrecisionChoice, resolve_precision
+from core.models.discriminator import POOLINGS
 from core.models.generator import GeneratorConfig
 from core.models.kernels import (
     build_discriminator,
@@ -59,6 +61,17 @@ LossKind = Literal["hinge", "wgan-gp"]
 TRAINING_STATE = "training_state.safetensors"
 BEST = "best"  # the run folder's sub-folder for the best-scoring sampling weights
 KEEP_BEST = ("fid_w", "accuracy")
+
+
+# What `Trainer.resume` reads besides the training state: ``best/best.json`` and the
+# ``iteration`` of each ``metrics.jsonl`` line.
+_SCORE = schema.Number(finite=False)
+BEST_SPEC = schema.Object({
+    "keep_best": schema.Field(schema.Str(32)),
+    "scores": schema.Field(schema.Object({
+        "val_accuracy": schema.Field(_SCORE), "val_fid_w": schema.Field(_SCORE)})),
+})  # fmt: skip
+LOG_LINE_SPEC = schema.Object({"iteration": schema.Field(schema.Int(0, 1 << 62))})
 
 
 class TrainingDiverged(RuntimeError):
@@ -87,6 +100,9 @@ class TrainingConfig:
     single_length_scale: float | None = None  # one length-scale for all channels (ablation)
     # spectral norm of D's per-joint filters: "per-joint" or "stack" (docs/training.md)
     d_filter_norm: str = "per-joint"
+    # D sees the persons concatenated ("concat"), or each alone, pooled: "avg", "max",
+    # "attention" (the permutation-invariant ablations of Table 4; DiscriminatorConfig)
+    discriminator_pooling: str = "concat"
     # "reference": the model files' standard operations; "fast": core.models.kernels, with
     # the generator compiled (about a minute at the first iteration). The same computation;
     # the front-ends default to "fast"
@@ -127,6 +143,11 @@ class TrainingConfig:
         if self.d_filter_norm not in ("per-joint", "stack"):
             raise ValueError(
                 f"d_filter_norm must be 'per-joint' or 'stack', got {self.d_filter_norm!r}"
+            )
+        if self.discriminator_pooling not in POOLINGS:
+            raise ValueError(
+                f"discriminator_pooling must be one of {', '.join(POOLINGS)}, got "
+                f"{self.discriminator_pooling!r}"
             )
 
     @classmethod
@@ -271,6 +292,7 @@ class Trainer:
                 self.g_config,
                 dataset.metadata.get("graph_edges", dataset.skeleton.bones),
                 filter_norm=config.d_filter_norm,
+                pooling=config.discriminator_pooling,
                 **({"widths": discriminator_widths} if discriminator_widths else {}),
             )
         self.precision: PrecisionChoice = resolve_precision(config.precision, self.device)
@@ -650,7 +672,7 @@ class Trainer:
                 for left in remove_stale_temporaries(folder):
                     print(f"removed {left}, left by an interrupted write")
         path = self.out_dir / TRAINING_STATE
-        tensors, meta = load_tensors(path)
+        state, meta = load_training_state(path)
         saved_kind = meta.get("run", {}).get("model", DEFAULT_KIND)
         if saved_kind != self.kind.name:
             raise CheckpointError(
@@ -658,6 +680,10 @@ class Trainer:
             )
         key = self.kind.config_key
         saved_cfg = meta.get("run", {}).get(key)
+        try:  # fields added since the run was saved take their defaults
+            saved_cfg = self.kind.config_from_dict(saved_cfg).to_dict()
+        except (TypeError, ValueError):
+            pass  # reported as a difference below
         if saved_cfg != self.g_config.to_dict():
             what = "generator" if key == "generator" else self.kind.name
             raise CheckpointError(
@@ -666,26 +692,29 @@ class Trainer:
             )
         saved_d = meta.get("run", {}).get("discriminator")
         if saved_d is not None:
-            saved_d = {"filter_norm": LEGACY_FILTER_NORM, **saved_d}
+            saved_d = {"filter_norm": LEGACY_FILTER_NORM, "pooling": "concat", **saved_d}
         if saved_d is not None and saved_d != self.d_config.to_dict():
             raise CheckpointError(
                 f"{path}: discriminator config differs from this run's ({saved_d} vs "
                 f"{self.d_config.to_dict()})"
             )
-        layout = meta["layout"]
-        state = {k: unflatten_state(tensors, v) for k, v in layout.items()}
-        self.generator.load_state_dict(state["generator"])
-        self.g_opt.load_state_dict(state["g_opt"])
-        if self.discriminator is not None:
-            self.discriminator.load_state_dict(state["discriminator"])
-            self.d_opt.load_state_dict(state["d_opt"])
-        else:
-            self.vae_noise.set_state(state["vae_noise"]["state"])
-            torch.set_rng_state(state["vae_noise"]["torch"])
-            if "device" in state["vae_noise"]:
-                torch.cuda.set_rng_state(state["vae_noise"]["device"], self.device)
-        self.sampler.load_state_dict(state["sampler"])
-        self.noise.set_state(state["noise"]["state"])
+        try:  # parts missing, or not of this run's shapes
+            self.generator.load_state_dict(state["generator"])
+            self.g_opt.load_state_dict(state["g_opt"])
+            if self.discriminator is not None:
+                self.discriminator.load_state_dict(state["discriminator"])
+                self.d_opt.load_state_dict(state["d_opt"])
+            else:
+                self.vae_noise.set_state(state["vae_noise"]["state"])
+                torch.set_rng_state(state["vae_noise"]["torch"])
+                if "device" in state["vae_noise"]:
+                    torch.cuda.set_rng_state(state["vae_noise"]["device"], self.device)
+            self.sampler.load_state_dict(state["sampler"])
+            self.noise.set_state(state["noise"]["state"])
+        except (KeyError, TypeError, ValueError, RuntimeError, IndexError) as exc:
+            raise CheckpointError(
+                f"{path}: the training state does not fit this run ({one_line(exc)})"
+            ) from None
         self.iteration = int(meta["iteration"])
         if self.average is not None:
             if "average" in state:
@@ -696,12 +725,12 @@ class Trainer:
                 )
         best = self.out_dir / BEST / "best.json"
         if self.config.keep_best and best.is_file():
-            try:
-                kept = json.loads(best.read_text(encoding="utf-8"))
-                if kept.get("keep_best") == self.config.keep_best:
-                    self.best = kept["scores"]
-            except (OSError, ValueError, KeyError, TypeError) as exc:
-                raise CheckpointError(f"{best}: cannot read the best scores ({exc})") from None
+            kept = schema.check(
+                schema.read_json_file(best, CheckpointError, what="best scores", allow_nan=True),
+                BEST_SPEC, str(best), CheckpointError,
+            )  # fmt: skip
+            if kept["keep_best"] == self.config.keep_best:
+                self.best = kept["scores"]
         self._truncate_log()
 
     def _truncate_log(self) -> None:
@@ -709,12 +738,14 @@ class Trainer:
         log = self.out_dir / "metrics.jsonl"
         if self.rank != 0 or not log.exists():
             return
-        lines = [line for line in log.read_text(encoding="utf-8").splitlines() if line.strip()]
+        text = log.read_text(encoding="utf-8", errors="replace")  # bad bytes: a bad line
+        lines = [line for line in text.splitlines() if line.strip()]
         kept = []
         for number, line in enumerate(lines, start=1):
             try:
-                iteration = json.loads(line)["iteration"]
-            except (ValueError, KeyError, TypeError):
+                row = schema.parse_json(line, f"{log}:{number}", CheckpointError, allow_nan=True)
+                iteration = schema.check(row, LOG_LINE_SPEC, "", CheckpointError)["iteration"]
+            except CheckpointError:
                 if number == len(lines):  # torn by a crash while it was written
                     print(f"{log}:{number}: dropped an incomplete last line")
                     continue

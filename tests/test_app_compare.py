@@ -11,18 +11,27 @@ import imageio_ffmpeg
 import numpy as np
 import pytest
 import shiboken6
+from app_models import baseline_model
 from PIL import Image
-from PySide6.QtCore import QCoreApplication, QEvent
+from PySide6.QtCore import QCoreApplication, QEvent, Qt
 from test_sampling import SINGLE_LENGTH_SCALE, single_length_scale_model
 
 from app.main_window import MainWindow
-from app.models import default_source, load_model
-from app.panels.compare import CompareMode, ComparePanel, real_clip
+from app.models import default_source, display_name, load_model
+from app.panels.compare import (
+    MODE_NAMES,
+    TITLE_FONT_PX,
+    CompareMode,
+    ComparePanel,
+    real_clip,
+)
 from app.settings import LabSettings
 from app.state import AppState
 from app.video_export import VideoExportDialog, VideoRequest, VideoSource, with_suffix
 from core.data.cache import CacheWriter
 from core.data.cache import Clip as CacheClip
+from core.data.dataset import SYNTHETIC_CLIPS_PER_ACTION
+from core.memorisation import canonical, nearest_training_distances
 from core.prior import LengthScaleSpectrum
 from core.sampling import DEFAULT_MODELS, SampleRequest
 from core.skeleton import NTU25
@@ -92,7 +101,7 @@ def test_real_next_to_generated_on_one_clock(panel, sampler) -> None:
         generated.joints, centred(sampler.sample(ACTION, 3)).joints, atol=1e-5
     )
     titles = panel.view.scene.titles
-    assert titles[0] == "real · clip 5" and "seed 3" in titles[1]
+    assert titles[0].rstrip() == "real · clip 5" and "seed 3" in titles[1]
     assert panel.view.scene.linked
 
     # One clock: both sides move together, the shorter one holds its last pose.
@@ -132,10 +141,10 @@ def test_model_a_against_model_b(panel, tmp_path) -> None:
     np.testing.assert_array_equal(left.joints, right.joints)  # same weights, action and seed
     assert panel.view.scene.titles[1].startswith("B · copy.safetensors · seed 11")
 
-    if 1 in DEFAULT_MODELS and DEFAULT_MODELS[1].exists():  # B lacks the action: reported
-        assert panel.set_model("b", default_source(1))
-        assert not panel.refresh()
-        assert panel.errors and "unknown action" in panel.errors[-1][1]
+    if 1 in DEFAULT_MODELS and DEFAULT_MODELS[1].exists():  # B must fit A: refused
+        assert not panel.set_model("b", default_source(1))
+        assert panel.errors and "1 person, A has 2" in panel.errors[-1][1]
+        assert panel.sources["b"] == str(copy) and box.currentData() == str(copy)
         np.testing.assert_array_equal(panel.state.clip.samples[1].joints, right.joints)
 
         # Model A follows the lab's model until one is picked for A here.
@@ -374,3 +383,120 @@ def test_both_tabs_sample_a_single_length_scale_model_with_its_length_scale(qtbo
         window.close()
         window.deleteLater()
         QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
+
+
+# --- readable labels, compatible models, baselines, nearest training clip ------------------
+
+
+def test_the_labels_are_readable(panel) -> None:
+    """No label of the controls is clipped: each gets the width its text needs."""
+    assert set(panel.labels) == {"Mode", "Model A", "Model B", "Seed"}
+    for name, label in panel.labels.items():
+        assert label.text() == name
+        assert label.isVisible() and label.width() >= label.sizeHint().width(), name
+    for mode in CompareMode:
+        panel.set_mode(mode)
+        assert panel.mode_box.currentText() == MODE_NAMES[mode]
+        # Both titles one length in one monospaced font: drawn at one size.
+        assert panel.refresh() and panel.errors == []
+        titles = panel.view.scene.titles
+        assert len(titles[0]) == len(titles[1]) and titles[0].strip() and titles[1].strip()
+        props = [actor.GetTextProperty() for actor in panel.view.scene.title_actors]
+        assert {(p.GetFontFamilyAsString(), a.GetMaximumFontSize())
+                for p, a in zip(props, panel.view.scene.title_actors, strict=True)} == {
+            ("Courier", TITLE_FONT_PX)}  # fmt: skip
+
+
+def test_model_b_lists_compatible_models_and_a_rejected_choice_restores_the_old(
+    panel, tmp_path
+) -> None:
+    panel.set_mode(CompareMode.MODELS)
+    assert panel.refresh()
+    pair, titles = panel.state.clip, panel.view.scene.titles
+    box = panel.model_b_box
+    expected = {
+        p: p == PERSONS for p in (1, 2, 3, 5) if p in DEFAULT_MODELS and DEFAULT_MODELS[p].exists()
+    }
+    for persons, usable in expected.items():
+        index = box.findData(default_source(persons))
+        assert box.model().item(index).isEnabled() == usable, persons
+        tip = box.itemData(index, Qt.ItemDataRole.ToolTipRole)
+        if not usable:
+            s = "s" if persons != 1 else ""
+            assert f"{persons} person{s}, A has {PERSONS}" in tip
+    assert panel.model_a_box.model().item(panel.model_a_box.findData(default_source(1))).isEnabled()
+
+    if 1 not in expected:
+        return
+    # A 1-person model file chosen through Open…: refused, the box and the view keep B.
+    solo = tmp_path / "solo.safetensors"
+    shutil.copy(DEFAULT_MODELS[1], solo)
+    shutil.copy(DEFAULT_MODELS[1].with_suffix(".json"), solo.with_suffix(".json"))
+    panel.ask_model_path = lambda: str(solo)
+    box.setCurrentIndex(box.findData("__open__"))
+    box.activated.emit(box.currentIndex())
+    assert panel.errors == [
+        ("Model B cannot be compared with model A",
+         "solo.safetensors: 1 person, A has 2 (Default · 2 persons)")
+    ]  # fmt: skip
+    assert panel.sources["b"] == default_source(PERSONS)
+    assert box.currentData() == default_source(PERSONS)
+    panel.flush()
+    assert panel.state.clip is pair and panel.view.scene.titles == titles
+
+
+@pytest.fixture(scope="module")
+def baseline(tmp_path_factory) -> str:
+    return str(baseline_model(tmp_path_factory, "actor", persons=PERSONS))
+
+
+def test_a_baseline_model_in_compare(panel, baseline) -> None:
+    """An ACTOR model (trained for 2 iterations) as model B and as model A, through the same
+    controls as any model."""
+    panel.ask_model_path = lambda: baseline
+    panel.set_mode(CompareMode.MODELS)
+    box = panel.model_b_box
+    box.setCurrentIndex(box.findData("__open__"))
+    box.activated.emit(box.currentIndex())
+    assert panel.errors == [] and panel.sources["b"] == baseline
+    assert box.currentText() == display_name(baseline) and box.currentText().endswith("· ACTOR")
+    assert baseline in panel.settings.recent_models  # offered by the lab's model chooser too
+    panel.seed_spin.setValue(4)
+    assert panel.refresh() and panel.errors == []
+    model = load_model(baseline)
+    (expected,) = model.serve(SampleRequest(ACTION, (4,)))
+    np.testing.assert_allclose(panel.state.clip.samples[1].joints, centred(expected).joints,
+                               atol=1e-5)  # fmt: skip
+    assert panel.view.scene.titles[1].startswith("B · ") and "ACTOR" in panel.view.scene.titles[1]
+
+    assert panel.set_model("a", baseline)  # and as model A, against a real clip
+    panel.set_mode(CompareMode.REAL)
+    assert panel.refresh() and panel.errors == []
+    np.testing.assert_allclose(panel.state.clip.samples[1].joints, centred(expected).joints,
+                               atol=1e-5)  # fmt: skip
+
+
+def test_nearest_training_clip_is_shown_with_core_memorisations_distance(panel, sampler) -> None:
+    panel.set_mode(CompareMode.NEAREST)
+    panel.seed_spin.setValue(2)
+    assert panel.refresh() and panel.errors == []
+    found = panel.nearest
+    (generated,) = sampler.serve(SampleRequest(ACTION, (2,)))
+    clips = [real_clip(ACTION, PERSONS, i).joints for i in range(SYNTHETIC_CLIPS_PER_ACTION)]
+    label = sampler.action_index(ACTION)
+    (distance,) = nearest_training_distances(
+        [generated.joints], [label], clips, [label] * len(clips), generated.skeleton
+    )
+    assert found.distance == distance
+    assert f"{distance:.3f} m" in panel.info_label.text()
+    assert f"{distance:.3f} m" in panel.view.scene.titles[0]
+    # The left side is that clip's window, aligned as the distance aligns it and placed in
+    # the sample's frame: the mean distance between the two sides is the distance.
+    real, shown = panel.state.clip.samples
+    np.testing.assert_array_equal(shown.joints, generated.joints)
+    error = np.linalg.norm(real.joints - generated.joints, axis=-1).mean()
+    assert error == pytest.approx(distance, rel=1e-4)
+    window = clips[found.index][:, found.start : found.start + generated.num_frames]
+    skeleton = generated.skeleton
+    np.testing.assert_allclose(canonical(real.joints[list(found.order)], skeleton),
+                               canonical(window, skeleton), atol=1e-4)  # fmt: skip

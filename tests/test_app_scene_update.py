@@ -31,7 +31,7 @@ def test_same_layout_updates_meshes_in_place(plotter, walking) -> None:
 def test_other_person_count_replaces_the_person_actors(plotter, walking) -> None:
     scene = SkeletonScene(plotter, walking)
     assert scene.set_motion(walking_motion(persons=5, frames=10), frame=0) is False
-    assert len(plotter.renderer.actors) == 2 * 5 + 2  # bones + joints each, grid, caption
+    assert len(plotter.renderer.actors) == 2 * 5 + 3  # bones + joints each, grid, caption, legend
     assert len(scene.persons) == 5
     scene.set_motion(walking_motion(persons=1, frames=10))
     assert len(plotter.renderer.actors) == 2 * 1 + 2

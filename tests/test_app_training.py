@@ -316,3 +316,81 @@ def test_closing_the_window_during_training(qtbot, tmp_path, factory) -> None:
     window.deleteLater()
     QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
     assert not shiboken6.isValid(window)
+
+
+def test_the_model_box_offers_the_kinds_and_the_ablation_switches(qtbot, panel, tmp_path):
+    """Switches that do not apply to the kind or the persons are disabled with a reason;
+    the chosen ones reach the request, the training config and the trained run."""
+    from app.panels.training import SWITCHES
+
+    kinds = [panel.model_box.itemData(i) for i in range(panel.model_box.count())]
+    assert kinds == ["actformer", "action2motion", "actor", "csgn"]
+    boxes = panel.switch_widgets
+    assert set(boxes) == {s.field for s in SWITCHES} == {
+        "prior", "tokens", "positional_encoding", "interaction", "shared_latent",
+        "discriminator_pooling",
+    }  # fmt: skip
+    assert all(w.isEnabled() for w in boxes.values())  # ActFormer, 2 persons: all apply
+    assert panel.request().model_options == {} and "prior" not in panel.request().options
+
+    panel.persons_box.setCurrentIndex(panel.persons_box.findData(1))
+    for name in ("interaction", "shared_latent", "discriminator_pooling"):
+        assert not boxes[name].isEnabled() and "needs several persons" in boxes[name].toolTip()
+    pe = boxes["positional_encoding"]
+    assert not pe.model().item(pe.findData("independent")).isEnabled()
+    panel.model_box.setCurrentIndex(panel.model_box.findData("actor"))
+    assert not any(w.isEnabled() for w in boxes.values())
+    assert "not a switch of actor" in boxes["prior"].toolTip()
+    panel.model_box.setCurrentIndex(panel.model_box.findData("csgn"))
+    assert boxes["prior"].isEnabled() and not boxes["tokens"].isEnabled()
+
+    panel.model_box.setCurrentIndex(panel.model_box.findData("actformer"))
+    panel.persons_box.setCurrentIndex(panel.persons_box.findData(2))
+    boxes["interaction"].setCurrentIndex(boxes["interaction"].findData("concat"))
+    boxes["shared_latent"].setChecked(False)
+    assert not boxes["shared_latent"].isEnabled()  # one token stream: one latent
+    assert "one token stream" in boxes["shared_latent"].toolTip()
+    boxes["interaction"].setCurrentIndex(boxes["interaction"].findData("iformer"))
+    for name, value in (("prior", "gaussian"), ("tokens", "graphconv"),
+                        ("positional_encoding", "sinusoidal"),
+                        ("discriminator_pooling", "max")):  # fmt: skip
+        boxes[name].setCurrentIndex(boxes[name].findData(value))
+    request = panel.request()
+    assert request.model == "actformer"
+    assert request.model_options == {
+        "tokens": "graphconv", "positional_encoding": "sinusoidal", "shared_latent": False
+    }  # fmt: skip
+    config = request.training_config()
+    assert (config.prior, config.discriminator_pooling) == ("gaussian", "max")
+    assert panel.request(resume=True).model_options == {}  # a resumed run keeps its own
+
+    def factory(request: TrainingRequest) -> Trainer:  # the small model, with the switches
+        data = toy_dataset(persons=request.persons, clips=4)
+        cfg = small_generator_config(data, width=50, heads=5, **request.model_options)
+        return Trainer(data, request.out_dir, request.training_config(), generator_config=cfg,
+                       discriminator_widths=SMALL_D_WIDTHS, model=request.model)  # fmt: skip
+
+    panel.controller.factory = factory
+    panel.start_button.click()
+    assert not boxes["tokens"].isEnabled() and not panel.model_box.isEnabled()  # running
+    qtbot.waitUntil(lambda: panel.controller.last_iteration >= 1, timeout=WAIT_MS)
+    assert panel.controller.stop_and_wait(WAIT_MS)
+    info = json.loads((tmp_path / "run" / "model.json").read_text())
+    assert (info["generator"]["tokens"], info["generator"]["shared_latent"]) == ("graphconv", False)
+    assert info["generator"]["positional_encoding"] == "sinusoidal"
+    assert (info["training"]["prior"], info["discriminator"]["pooling"]) == ("gaussian", "max")
+    assert boxes["tokens"].isEnabled() and panel.errors == []
+
+
+def test_the_default_factory_builds_the_kind_and_switches_of_the_request(tmp_path, monkeypatch):
+    from app.training import default_trainer_factory
+    from core.data import dataset as data
+
+    toy = toy_dataset(persons=2, clips=4)
+    monkeypatch.setattr(data, "load_dataset", lambda *args, **kwargs: toy)
+    request = TrainingRequest(tmp_path / "run", persons=2, batch_size=2, model="actformer",
+                              model_options={"interaction": "concat"},
+                              options={"eval_every": 0, "discriminator_pooling": "avg"})  # fmt: skip
+    trainer = default_trainer_factory(request)
+    assert trainer.kind.name == "actformer" and trainer.g_config.interaction == "concat"
+    assert trainer.d_config.pooling == "avg"

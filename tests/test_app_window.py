@@ -97,7 +97,7 @@ def test_opens_on_a_clip_of_the_state(lab) -> None:
     np.testing.assert_allclose(points(window), expected, atol=1e-5)
     assert "Default · 2 persons" in window.model_label.text()
     assert window.seed_label.text() == "seed 0"
-    assert window.timing_label.text().startswith("generated in ")
+    assert window.timing_label.text().startswith("sampled in ")  # ", drawn in … ms"
 
 
 def test_action_seed_and_length_scales_change_the_drawing(lab) -> None:

@@ -52,3 +52,22 @@ def test_temporaries_left_by_a_killed_writer_are_found_and_removed(tmp_path):
     assert len(left) == 1 and left[0].name.startswith(".state.safetensors.")
     assert remove_stale_temporaries(tmp_path) == left
     assert sorted(p.name for p in tmp_path.iterdir()) == [".hidden_but_not_temporary", "keep.json"]
+
+
+def test_files_a_writer_replaces_get_the_umask_mode_too(tmp_path):
+    from core.atomic import current_umask, file_mode
+
+    old = os.umask(0o027)
+    try:
+        assert current_umask() == 0o027 and file_mode() == 0o640
+        assert current_umask() == 0o027  # reading it leaves it as it was
+        with atomic_path(tmp_path / "state.bin") as tmp:  # a writer that makes its own file,
+            tmp.unlink()  # as safetensors does: a fresh 0600 file in its place
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT, 0o600)
+            os.close(fd)
+        with open(tmp_path / "log.txt", "w") as f:  # a file opened directly
+            f.write("x")
+    finally:
+        os.umask(old)
+    modes = {p.name: p.stat().st_mode & 0o777 for p in tmp_path.iterdir()}
+    assert modes == {"state.bin": 0o640, "log.txt": 0o640}

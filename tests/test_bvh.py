@@ -527,9 +527,10 @@ def test_writer_handles_zero_length_bones_and_custom_rigs(tmp_path):
     assert np.abs(back.joints - m.joints).max() < 1e-4
 
 
-def test_written_header_has_the_layout_blender_expects():
+@pytest.mark.parametrize(("rig", "written"), [("plain", 25), ("exact", 35)])
+def test_written_header_has_the_layout_blender_expects(rig, written):
     m = synthesize("wave", 1, np.random.default_rng(0))
-    text = bvh_text(m.joints[0], m.skeleton, m.fps, "ZXY")
+    text = bvh_text(m.joints[0], m.skeleton, m.fps, "ZXY", rig=rig)
     lines = [ln.strip() for ln in text.splitlines()]
     assert lines[0] == "HIERARCHY"
     assert lines[1] == "ROOT SpineBase" and lines[2] == "{"
@@ -557,7 +558,7 @@ def test_written_header_has_the_layout_blender_expects():
             assert np.linalg.norm([float(v) for v in header[k + 2].split()[1:]]) > 0
         else:
             assert word in ("OFFSET", "CHANNELS"), ln
-    assert joints == 25
+    assert joints == written  # exact: + 10 helper joints (docs/export.md)
     leaves = {n for i, n in enumerate(NTU25.joint_names) if i not in NTU25.parents}
     assert end_sites == len(leaves) and set(leaves_seen) == leaves
     assert lines[motion_at + 1] == f"Frames: {m.num_frames}"
@@ -565,7 +566,7 @@ def test_written_header_has_the_layout_blender_expects():
     assert abs(float(lines[motion_at + 2].split()[2]) - 1 / 30) < 1e-7
     rows = lines[motion_at + 3 :]
     assert len(rows) == m.num_frames
-    assert all(len(r.split()) == 6 + 3 * 24 for r in rows)
+    assert all(len(r.split()) == 6 + 3 * (written - 1) for r in rows)
     assert "\t" in text and "\r" not in text
 
 
@@ -613,7 +614,7 @@ def test_convert_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys):
     (tmp_path / "bad.bvh").write_text("HIERARCHY\nROOT a\n{\n OFFSET 0 0\n}\n")
     out = tmp_path / "out.npz"
     cases = [
-        ([str(tmp_path / "S001C001P001R001A001.skeleton")], "NTU .skeleton input is not supported yet"),
+        ([str(tmp_path / "S001C001P001R001A001.skeleton")], "S001C001P001R001A001.skeleton: line 2"),
         ([str(tmp_path / "bad.bvh")], "bad.bvh: line 5: expected OFFSET z"),
         ([str(tmp_path / "missing.bvh")], "file not found"),
         ([str(tmp_path / "bad.bvh"), "--unit-scale", "-1"], "--unit-scale must be a positive"),

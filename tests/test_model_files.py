@@ -40,7 +40,7 @@ def test_the_copied_model_loads(model):
         (lambda i: i.update(class_names="walk"), "'class_names' must be a non-empty list"),
         (lambda i: i.update(fps=-3), "'fps' must be a number in"),
         (lambda i: i.update(fps=True), "'fps' must be a number in"),
-        (lambda i: i.update(bone_lengths=[0.1, "x"]), "'bone_lengths' must be a list"),
+        (lambda i: i.update(bone_lengths=[0.1, "x"]), r"'bone_lengths\[1\]' must be a number"),
         (lambda i: i.update(skeleton=[1]), "'skeleton' must be an object"),
         (lambda i: i.update(generator=None), "'generator' must be an object"),
         (lambda i: i["generator"].update(depth=2**31), "'generator.depth' must be an integer"),

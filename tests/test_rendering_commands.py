@@ -7,7 +7,7 @@ from toy_data import SMALL_D_WIDTHS, small_generator_config, toy_dataset
 
 from core.training import Trainer, TrainingConfig
 from main import main
-from viewers.montage import LABEL_WIDTH, montage, render_frames
+from viewers.montage import HEADER_HEIGHT, LABEL_WIDTH, montage, render_frames
 from viewers.training_plot import read_metrics
 
 
@@ -30,7 +30,8 @@ def test_render_frames_differ_over_time(walking):
 
 def test_montage_layout(walking):
     sheet = montage([("a", [walking]), ("b", [walking, walking])], frames=2, tile=50, gap=10)
-    assert sheet.size == (LABEL_WIDTH + 2 * (2 * 50 + 10), 2 * 50)
+    # A header row names the columns (generated | real) and holds the legend of persons.
+    assert sheet.size == (LABEL_WIDTH + 2 * (2 * 50 + 10), HEADER_HEIGHT + 2 * 50)
 
 
 def test_montage_command(run, tmp_path, capsys):
@@ -38,7 +39,7 @@ def test_montage_command(run, tmp_path, capsys):
     assert main(["montage", "--checkpoint", str(run / "model.safetensors"), "--persons", "2",
                  "--frames", "2", "--out", str(out)]) == 0  # fmt: skip
     with Image.open(out) as image:
-        assert image.height == 3 * 200  # one row per class
+        assert image.height == HEADER_HEIGHT + 3 * 200  # the header, one row per class
 
 
 def test_plot_training_command(run, tmp_path):
@@ -69,7 +70,7 @@ def test_montage_with_real_clips_from_a_cache(run, tmp_path, capsys):
     assert main(["montage", "--checkpoint", str(run / "model.safetensors"), "--persons", "2",
                  "--frames", "2", "--out", str(plain)]) == 0  # fmt: skip
     with Image.open(out) as image, Image.open(plain) as one:
-        assert image.height == one.height == 3 * 200
+        assert image.height == one.height == HEADER_HEIGHT + 3 * 200
         assert image.width - LABEL_WIDTH == 2 * (one.width - LABEL_WIDTH)  # two clips a row
     write_toy_cache(tmp_path / "two", persons=2, clips=4, classes=2)
     assert main(["montage", "--checkpoint", str(run / "model.safetensors"), "--persons", "2",

@@ -14,7 +14,7 @@ def test_actors_are_built_once_and_points_follow_the_frame(plotter, walking) -> 
     scene = SkeletonScene(plotter, walking)
     actors = dict(plotter.renderer.actors)
     # Per person a bones and a joints actor, plus the ground grid and the caption.
-    assert len(actors) == 2 * walking.num_persons + 2
+    assert len(actors) == 2 * walking.num_persons + 2 + 1  # and the legend of persons
     for i in (5, 17, 0, walking.num_frames - 1):
         scene.set_frame(i)
         assert plotter.renderer.actors == actors

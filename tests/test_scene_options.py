@@ -14,7 +14,7 @@ pytestmark = pytest.mark.gui
 def test_trail_points_are_the_roots_so_far(plotter, walking) -> None:
     scene = SkeletonScene(plotter, walking, trails=True)
     actors = dict(plotter.renderer.actors)
-    assert len(actors) == 3 * walking.num_persons + 2  # bones, joints, trail per person
+    assert len(actors) == 3 * walking.num_persons + 3  # bones, joints, trail per person; legend
     meshes = [person.trail for person in scene.persons]
     for i in (0, 1, 7, walking.num_frames - 1, 3):
         scene.set_frame(i)
@@ -31,7 +31,7 @@ def test_ghosts_hold_earlier_poses(plotter, walking) -> None:
     scene = SkeletonScene(plotter, walking)
     scene.set_ghost(True)
     actors = dict(plotter.renderer.actors)
-    assert len(actors) == (2 + len(GHOST_STEPS)) * walking.num_persons + 2
+    assert len(actors) == (2 + len(GHOST_STEPS)) * walking.num_persons + 3  # legend too
     for i in (0, 4, max(GHOST_STEPS), 20, walking.num_frames - 1):
         scene.set_frame(i)
         assert plotter.renderer.actors == actors
@@ -48,7 +48,7 @@ def test_ghosts_hold_earlier_poses(plotter, walking) -> None:
 
 def test_toggling_hides_and_shows_without_new_actors(plotter, walking) -> None:
     scene = SkeletonScene(plotter, walking)
-    assert len(plotter.renderer.actors) == 2 * walking.num_persons + 2  # nothing extra
+    assert len(plotter.renderer.actors) == 2 * walking.num_persons + 3  # nothing extra
     scene.set_trails(True)
     scene.set_ghost(True)
     scene.set_frame(12)

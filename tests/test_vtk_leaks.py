@@ -17,8 +17,9 @@ def test_a_plotter_kept_alive_is_named(no_vtk_object_outlives_its_test, walking)
     assert tracker is not None and tracker.leaks() == []  # nothing made yet
     kept = [pv.Plotter(off_screen=True, window_size=(64, 48))]
     scene = SkeletonScene(kept[0], walking)
-    # The plotter, its render window, interactor and renderer; bones and joints each, grid, text.
-    assert tracker.watched == 4 + 2 * walking.num_persons + 2
+    # The plotter, its render window, interactor and renderer; bones and joints each, grid,
+    # text and the legend of persons.
+    assert tracker.watched == 4 + 2 * walking.num_persons + 3
     del scene
     kept[0].close()  # closed but still referenced: the Plotter object itself leaks
 

@@ -14,11 +14,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import numpy as np
 import pyvista as pv
 
 from core.motion import Motion
-from viewers.skeleton_scene import TEXT_COLOUR, CameraPreset, SkeletonScene
+from viewers.framing import fit_camera
+from viewers.skeleton_scene import TEXT_COLOUR, CameraPreset, SkeletonScene, rendering_held
 
 _TITLE_CORNER = "upper_left"  # a corner annotation: placed in the subplot at any size
 _TITLE_INDEX = 2  # vtkCornerAnnotation's number for the upper-left corner
@@ -48,7 +48,8 @@ class SideBySideScene:
         titles: one line shown at the top of each subplot (default: none).
         camera: the camera preset of every subplot.
         person_colours: per clip, the colours of its persons (None: the default palette).
-        bone_width / joint_size: as for `SkeletonScene`.
+        bone_width / joint_size / scale: as for `SkeletonScene` (``scale`` also sizes the
+            titles).
     """
 
     def __init__(
@@ -61,6 +62,7 @@ class SideBySideScene:
         person_colours: Sequence[Sequence[str] | None] | None = None,
         bone_width: float = 6.0,
         joint_size: float = 11.0,
+        scale: float = 1.0,
     ) -> None:
         if not motions:
             raise ValueError("SideBySideScene: no clips to show")
@@ -78,25 +80,33 @@ class SideBySideScene:
         self.frame = 0
         self.scenes: list[SkeletonScene] = []
         self.title_actors = []
-        for k, motion in enumerate(motions):
-            plotter.subplot(0, k)
-            self.scenes.append(
-                SkeletonScene(
-                    plotter,
-                    motion,
-                    camera=camera,
-                    bone_width=bone_width,
-                    joint_size=joint_size,
-                    person_colours=colours[k],
+        with rendering_held(plotter):
+            for k, motion in enumerate(motions):
+                plotter.subplot(0, k)
+                self.scenes.append(
+                    SkeletonScene(
+                        plotter,
+                        motion,
+                        camera=camera,
+                        bone_width=bone_width,
+                        joint_size=joint_size,
+                        person_colours=colours[k],
+                        scale=scale,
+                    )
                 )
-            )
-            self.title_actors.append(
-                plotter.add_text(titles[k], position=_TITLE_CORNER, font_size=11, color=TEXT_COLOUR)
-            )
-        self.camera_preset: CameraPreset = camera
-        self._linked = False
-        self.set_camera(camera, render=False)
-        self.set_frame(0, render=False)
+                self.title_actors.append(
+                    plotter.add_text(
+                        titles[k],
+                        position=_TITLE_CORNER,
+                        font_size=round(11 * scale),
+                        color=TEXT_COLOUR,
+                        render=False,
+                    )  # fmt: skip
+                )
+            self.camera_preset: CameraPreset = camera
+            self._linked = False
+            self.set_camera(camera, render=False)
+            self.set_frame(0, render=False)
 
     # --- clips ----------------------------------------------------------------------
 
@@ -126,18 +136,26 @@ class SideBySideScene:
         render: bool = True,
     ) -> None:
         """New clips in the same subplots (actors are reused where the layout allows); the
-        camera is re-aimed at them and the frame kept (clamped)."""
+        camera is re-fitted to them unless the user moved it since the last fit, and the
+        frame kept (clamped). Renders once at most."""
         if len(motions) != len(self.scenes):
             raise ValueError(f"SideBySideScene shows {len(self.scenes)} clips, got {len(motions)}")
         colours = list(person_colours) if person_colours is not None else [None] * len(motions)
-        for k, (scene, motion) in enumerate(zip(self.scenes, motions, strict=True)):
-            self.plotter.subplot(0, k)
-            scene.set_motion(motion, frame=0, person_colours=colours[k], render=False)
-        if titles is not None:
-            self.set_titles(titles)
-        self.frame = min(self.frame, self.num_frames - 1)
-        self.set_camera(self.camera_preset, render=False)
-        self.set_frame(self.frame, render=render)
+        refit = not self.camera_moved
+        with rendering_held(self.plotter):
+            for k, (scene, motion) in enumerate(zip(self.scenes, motions, strict=True)):
+                self.plotter.subplot(0, k)
+                scene.set_motion(
+                    motion, frame=0, person_colours=colours[k], reset_camera=False, render=False
+                )
+            if titles is not None:
+                self.set_titles(titles)
+            self.frame = min(self.frame, self.num_frames - 1)
+            if refit:
+                self.set_camera(self.camera_preset, render=False)
+            self.set_frame(self.frame, render=False)
+        if render:
+            self.plotter.render()
 
     # --- the shared clock -----------------------------------------------------------
 
@@ -171,10 +189,11 @@ class SideBySideScene:
         for k, scene in enumerate(self.scenes):
             self.plotter.subplot(0, k)
             scene.set_camera(preset, render=False)
-        if link:  # the shared camera last aimed by the clip that needs the most room
-            widest = int(np.argmax([_diagonal(scene.motion) for scene in self.scenes]))
-            self.plotter.subplot(0, widest)
-            self.scenes[widest].set_camera(preset, render=False)
+        if link:  # the shared camera fits every clip (`viewers.framing.fit_camera`)
+            self.plotter.subplot(0, 0)
+            fit_camera(self.plotter, [s.motion.joints for s in self.scenes], preset)
+            for scene in self.scenes:
+                scene.remember_camera()
         self.camera_preset = preset
         if render:
             self.plotter.render()
@@ -184,7 +203,11 @@ class SideBySideScene:
         """The subplots share one camera."""
         return self._linked
 
+    def fit(self, *, render: bool = True) -> None:
+        """Fit view: re-apply the current preset to the clips."""
+        self.set_camera(self.camera_preset, render=render)
 
-def _diagonal(motion: Motion) -> float:
-    points = motion.joints.reshape(-1, 3)
-    return float(np.linalg.norm(points.max(0) - points.min(0)))
+    @property
+    def camera_moved(self) -> bool:
+        """A view's camera was moved by the user since the last fit."""
+        return any(scene.camera_moved for scene in self.scenes)

@@ -35,6 +35,7 @@ MAX_SIDE = 8192
 # Called after each frame with (frames written, total); returning False cancels the export.
 ProgressCallback = Callable[[int, int], bool | None]
 
+REFERENCE_HEIGHT = 480  # line widths and fonts are sized for this height and scale with it
 _X264_OPTIONS = ["-preset", "veryfast", "-crf", "20", "-movflags", "+faststart"]
 _GIF_COLOURS = 255
 
@@ -46,7 +47,9 @@ class _Cancelled(Exception):
 @dataclass(frozen=True)
 class VideoSettings:
     """How a video is made: picture size in pixels, frame rate, camera preset, and MSAA
-    anti-aliasing (4 samples; off renders faster with jagged edges)."""
+    anti-aliasing (4 samples; off renders faster with jagged edges). Lines, points and
+    text scale with the height (`scale`); the camera is fitted to every frame of the clips
+    (`viewers.framing.fit_camera`)."""
 
     width: int = 640
     height: int = 480
@@ -57,6 +60,12 @@ class VideoSettings:
     @property
     def size(self) -> tuple[int, int]:
         return self.width, self.height
+
+    @property
+    def scale(self) -> float:
+        """Line widths, point and font sizes relative to a 480-pixel-high picture (1080p: 2.25;
+        never below 0.5)."""
+        return max(self.height / REFERENCE_HEIGHT, 0.5)
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -128,6 +137,7 @@ class OffscreenFrames:
                 titles=titles,
                 camera=settings.camera,
                 person_colours=person_colours,
+                scale=settings.scale,
             )
         except BaseException:
             self.plotter.close()

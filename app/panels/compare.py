@@ -1,4 +1,5 @@
-"""The comparison tab: a real clip next to a generated one, or model A next to model B.
+"""The comparison tab: a real clip next to a generated one, model A next to model B, or a
+generated sample next to its nearest training clip.
 
 `ComparePanel` holds the controls (mode, action, clip index of the data set, seed, the two
 models), a `CompareView` and a `PlaybackBar`. It has its own `AppState` and
@@ -16,7 +17,19 @@ it: clip ``index`` of action ``a`` is `core.data.synthetic.synthetic_clip` (the 
 own function for that clip). A prepared cache folder (``main.py prepare``;
 ``DIR`` or ``DIR:SPLIT``) can be opened instead: its clips are browsed by action
 (`core.data.cache.load_cache_motions`), clip ``index`` being the index-th clip of the action
-in the split. Both sides are centred on the ground for the shared camera.
+in the split. Both sides are centred on the ground for the shared camera, which frames
+both alike (`viewers.side_by_side.SideBySideScene`).
+
+Models of every kind (ActFormer and the baselines) are compared alike. Model B lists only
+the models that can be compared with model A (same persons, same actions); the others are
+listed disabled, their tooltip saying why, and a choice that cannot be used (a file that
+does not load or does not fit) is refused: the box shows the previous model again and the
+view keeps the previous pair.
+
+The "Nearest training clip" mode puts model A's sample beside the training clip of
+the same action that is nearest to it (`core.memorisation.nearest_training_clip`: mean
+per-joint position error in metres after aligning root position and heading), searched
+in the data set of the real side; the clip is shown so aligned, in the sample's frame.
 """
 
 from __future__ import annotations
@@ -25,6 +38,7 @@ import os
 from collections.abc import Callable
 from enum import StrEnum
 
+import numpy as np
 from PySide6.QtCore import QSignalBlocker, Qt, Signal
 from PySide6.QtWidgets import (
     QComboBox,
@@ -41,7 +55,16 @@ from PySide6.QtWidgets import (
 
 from app.errors import ErrorReporter
 from app.generation import ClipGenerator, Job
-from app.models import ModelLoadError, default_source, display_name, load_model
+from app.models import (
+    ModelLoadError,
+    ModelSummary,
+    default_persons,
+    default_source,
+    display_name,
+    incompatibility,
+    load_model,
+    model_summary,
+)
 from app.panels.playback import PlaybackBar
 from app.playback import PlaybackClock
 from app.settings import LabSettings
@@ -49,6 +72,12 @@ from app.state import MAX_SEED, AppState, Clip
 from core.data.cache import load_cache_motions, read_manifest, resolve_cache_spec
 from core.data.dataset import SYNTHETIC_CLIPS_PER_ACTION
 from core.data.synthetic import synthetic_clip
+from core.memorisation import (
+    NearestClip,
+    canonical,
+    canonical_transform,
+    nearest_training_clip,
+)
 from core.motion import Motion
 from core.sampling import MotionSampler, SampleRequest, available_default_persons
 from viewers.side_by_side import SideBySideScene, centred
@@ -59,11 +88,26 @@ from pyvistaqt import QtInteractor  # noqa: E402
 OPEN_ITEM = "__open__"
 SYNTHETIC = "synthetic"
 DATA_SEED = 0  # the seed of the default data set (`load_dataset("synthetic", P)`)
+CONTROLS_WIDTH = 320  # the controls column (px)
+TITLE_FONT_PX = 14  # the titles' size where they fit (`_same_length`)
+MODEL_TIPS = {
+    "a": "The model whose samples are compared (Open… loads a model file of any kind)",
+    "b": "Models with model A's persons and actions; the others are greyed out, their "
+    "tooltip says why",
+}
 
 
 class CompareMode(StrEnum):
     REAL = "real"  # a data set clip | model A's sample
     MODELS = "models"  # model A's sample | model B's sample
+    NEAREST = "nearest"  # model A's sample | the nearest training clip of its action
+
+
+MODE_NAMES = {
+    CompareMode.REAL: "Real vs generated",
+    CompareMode.MODELS: "Model A vs model B",
+    CompareMode.NEAREST: "Nearest training clip",
+}
 
 
 def real_clip(action: str, persons: int, index: int, seed: int = DATA_SEED) -> Motion:
@@ -134,12 +178,15 @@ class CompareView(QWidget):
         state.frame_changed.connect(self.show_frame)
 
     def show_clip(self, clip: Clip) -> None:
-        titles = clip.metadata.get("titles", ("", ""))
+        titles = _same_length(clip.metadata.get("titles", ("", "")))
         frame = min(self.state.frame, clip.num_frames - 1)
         if self.scene is None:
             self.scene = SideBySideScene(
                 self.plotter, clip.samples, titles=titles, camera=self.camera_preset
             )
+            for actor in self.scene.title_actors:  # the same size on both sides
+                actor.SetMaximumFontSize(TITLE_FONT_PX)
+                actor.GetTextProperty().SetFontFamilyToCourier()  # see `_same_length`
             for scene in self.scene.scenes:
                 scene.set_trails(self.trails, render=False)
                 scene.set_ghost(self.ghost, render=False)
@@ -211,6 +258,7 @@ class ComparePanel(QWidget):
         self.ask_model_path = ask_model_path or self._ask_model_path
         self.ask_dataset_folder = ask_dataset_folder or self._ask_dataset_folder
         self.dataset: CacheClips | None = None  # None: the synthetic data set
+        self._training_clips: dict[tuple[str, str, int], list[Motion]] = {}  # (data, action, P)
         self._built = False
         self.state = AppState(self)
         self.clock = PlaybackClock(self.state, self, manual=manual_clock)
@@ -247,25 +295,32 @@ class ComparePanel(QWidget):
 
     def _build_controls(self) -> QWidget:
         column = QWidget(self)
-        column.setMaximumWidth(260)
+        column.setFixedWidth(CONTROLS_WIDTH)
         layout = QVBoxLayout(column)
         box = QGroupBox("Compare", column)
-        form = QFormLayout(box)
-        self.mode_box = QComboBox(box)
-        self.mode_box.addItem("Real vs generated", CompareMode.REAL.value)
-        self.mode_box.addItem("Model A vs model B", CompareMode.MODELS.value)
+        form = self.controls_form = QFormLayout(box)
+        # The fields take the room the labels leave (long model names are elided by the
+        # combo boxes, never the labels); rows wrap when even that is too narrow.
+        form.setFieldGrowthPolicy(QFormLayout.FieldGrowthPolicy.AllNonFixedFieldsGrow)
+        form.setRowWrapPolicy(QFormLayout.RowWrapPolicy.WrapLongRows)
+        self.mode_box = _compact_combo(box)
+        for mode, name in MODE_NAMES.items():
+            self.mode_box.addItem(name, mode.value)
         self.mode_box.currentIndexChanged.connect(self._on_mode)
-        self.model_a_box = QComboBox(box)
+        self.model_a_box = _compact_combo(box)
         self.model_a_box.activated.connect(lambda i: self._on_model_chosen("a", i))
-        self.model_b_box = QComboBox(box)
+        self.model_b_box = _compact_combo(box)
         self.model_b_box.activated.connect(lambda i: self._on_model_chosen("b", i))
         self.seed_spin = QSpinBox(box)
         self.seed_spin.setRange(0, MAX_SEED)
+        self.seed_spin.setToolTip("The latent seed of the generated side(s)")
         self.seed_spin.valueChanged.connect(self.schedule)
-        form.addRow("Mode", self.mode_box)
-        form.addRow("Model A", self.model_a_box)
-        form.addRow("Model B", self.model_b_box)
-        form.addRow("Seed", self.seed_spin)
+        self.labels: dict[str, QLabel] = {}
+        for name, field in (("Mode", self.mode_box), ("Model A", self.model_a_box),
+                            ("Model B", self.model_b_box), ("Seed", self.seed_spin)):  # fmt: skip
+            label = self.labels[name] = QLabel(name, box)
+            label.setBuddy(field)
+            form.addRow(label, field)
         layout.addWidget(box)
 
         data = self.data_box = QGroupBox("Data set (synthetic)", column)
@@ -313,10 +368,10 @@ class ComparePanel(QWidget):
         return item.text() if item is not None else ""
 
     def _on_mode(self, *_args) -> None:
-        real = self.mode == CompareMode.REAL
-        self.clip_spin.setEnabled(real)
-        self.dataset_box.setEnabled(real)
-        self.model_b_box.setEnabled(not real)
+        mode = self.mode
+        self.clip_spin.setEnabled(mode == CompareMode.REAL)
+        self.dataset_box.setEnabled(mode != CompareMode.MODELS)
+        self.model_b_box.setEnabled(mode == CompareMode.MODELS)
         if self._built:
             self._show_actions()
         self.schedule()
@@ -329,30 +384,61 @@ class ComparePanel(QWidget):
         return self._samplers[source]
 
     def set_model(self, side: str, source: str) -> bool:
-        """Use model ``source`` on side ``side``; a failure is reported, the old one stays."""
+        """Use model ``source`` on side ``side``. A model that does not load, or a model B
+        that cannot be compared with model A (`app.models.incompatibility`), is reported and
+        refused: the previous model stays, in the box and in the view. A new model A that
+        model B does not fit makes model B model A."""
         try:
             sampler = self._samplers.get(source) or load_model(source)
         except ModelLoadError as exc:
             self.report_error("Could not load the model", str(exc))
             self._show_models()
             return False
+        if side == "b":
+            reason = incompatibility(ModelSummary.of(sampler), self.summary("a"))
+            if reason is not None:
+                self.report_error(
+                    "Model B cannot be compared with model A",
+                    f"{display_name(source)}: {reason} ({display_name(self.sources['a'])})",
+                )
+                self._show_models()
+                return False
         self._samplers[source] = sampler
+        if default_persons(source) is None:
+            self.settings.add_recent_model(source)
+        self._use(side, source)
+        return True
+
+    def _use(self, side: str, source: str) -> None:
         self.sources[side] = source
+        if side == "a" and self.summary("b", quiet=True) is not None:
+            if incompatibility(self.summary("b"), self.summary("a")) is not None:
+                self.sources["b"] = source  # B must fit A: the same model always does
         self._show_models()
         if side == "a":
             self._show_actions()
         self.schedule()
-        return True
+
+    def summary(self, side: str, *, quiet: bool = False) -> ModelSummary | None:
+        """What side ``side``'s model is (persons, actions); raises `ModelLoadError` (None
+        with ``quiet``)."""
+        try:
+            return self._summary_of(self.sources[side])
+        except ModelLoadError:
+            if quiet:
+                return None
+            raise
+
+    def _summary_of(self, source: str) -> ModelSummary:
+        sampler = self._samplers.get(source)
+        return ModelSummary.of(sampler) if sampler is not None else model_summary(source)
 
     def _on_main_model(self, sampler: MotionSampler) -> None:
         if not self.follow_main_model:
             return
         source = self.main_state.model_source
         self._samplers[source] = sampler
-        self.sources["a"] = source
-        self._show_models()
-        self._show_actions()
-        self.schedule()
+        self._use("a", source)
 
     def _on_model_chosen(self, side: str, index: int) -> None:
         box = self.model_a_box if side == "a" else self.model_b_box
@@ -374,20 +460,39 @@ class ComparePanel(QWidget):
         )
         return path or None
 
-    def _show_models(self) -> None:
+    @property
+    def model_sources(self) -> list[str]:
+        """The models offered on both sides: the default models, the two in use, the
+        recent model files (of any kind)."""
         sources = [default_source(p) for p in available_default_persons()]
         for source in (*self.sources.values(), *self.settings.recent_models):
             if source and source not in sources:
                 sources.append(source)
+        return sources
+
+    def why_not_b(self, source: str) -> str | None:
+        """Why ``source`` cannot be model B (None: it can)."""
+        try:
+            return incompatibility(self._summary_of(source), self.summary("a"))
+        except ModelLoadError as exc:
+            return str(exc)
+
+    def _show_models(self) -> None:
+        sources = self.model_sources
         for side, box in (("a", self.model_a_box), ("b", self.model_b_box)):
             with QSignalBlocker(box):
                 box.clear()
                 for source in sources:
                     box.addItem(display_name(source), source)
-                    box.setItemData(box.count() - 1, source, Qt.ItemDataRole.ToolTipRole)
+                    tip = source
+                    if side == "b" and (reason := self.why_not_b(source)) is not None:
+                        tip = f"{source}\ncannot be compared with model A: {reason}"
+                        box.model().item(box.count() - 1).setEnabled(False)
+                    box.setItemData(box.count() - 1, tip, Qt.ItemDataRole.ToolTipRole)
                 box.insertSeparator(box.count())
                 box.addItem("Open…", OPEN_ITEM)
                 box.setCurrentIndex(max(box.findData(self.sources[side]), 0))
+                box.setToolTip(f"{display_name(self.sources[side])}\n{MODEL_TIPS[side]}")
 
     # --- the data set -------------------------------------------------------------------
 
@@ -475,7 +580,7 @@ class ComparePanel(QWidget):
         except ModelLoadError as exc:
             self.report_error("Could not load the model", str(exc))
             names = ()
-        if self.dataset is not None and self.mode == CompareMode.REAL:
+        if self.dataset is not None and self.mode != CompareMode.MODELS:
             # Browse the cache by action; those model A cannot make are listed, too (the
             # comparison then says so).
             names = self.dataset.actions
@@ -507,7 +612,8 @@ class ComparePanel(QWidget):
         request = SampleRequest(action, (seed,))
         model_a = self.sampler("a")
         model_a.check(request)
-        title_a = f"{display_name(self.sources['a'])} · seed {seed}"
+        name_a = display_name(self.sources["a"])
+        title_a = f"{name_a} · seed {seed}"
         mode = self.mode
         if mode == CompareMode.REAL:
             index, persons, cached = self.clip_spin.value(), model_a.persons, None
@@ -521,13 +627,15 @@ class ComparePanel(QWidget):
                     )
                 cached = self.dataset.clip(action, index)
                 label = f"real · {self.dataset.name} · {cached.metadata.get('name', index)}"
-            titles = (label, f"generated · {title_a}")
+            titles = (label, f"generated · seed {seed}")
 
             def real_and_generated() -> Clip:
                 real = cached if cached is not None else real_clip(action, persons, index)
-                return _pair_clip(real, model_a.serve(request)[0], titles, mode)
+                return _pair_clip(real, model_a.serve(request)[0], titles, mode, model=name_a)
 
             return real_and_generated
+        if mode == CompareMode.NEAREST:
+            return self._nearest_job(action, request, model_a, f"seed {seed}")
         model_b = self.sampler("b")
         model_b.check(request)
         titles = (f"A · {title_a}", f"B · {display_name(self.sources['b'])} · seed {seed}")
@@ -537,6 +645,60 @@ class ComparePanel(QWidget):
 
         return model_a_and_b
 
+    def _nearest_job(
+        self, action: str, request: SampleRequest, model: MotionSampler, title: str
+    ) -> Job:
+        """The training clip of ``action`` nearest to model A's sample (aligned as the
+        distance aligns it, placed in the sample's frame) | the sample."""
+        persons, dataset = model.persons, self.dataset
+        if dataset is not None:
+            if dataset.persons != persons:
+                raise ValueError(
+                    f"the data set holds {dataset.persons}-person clips, model A makes "
+                    f"{persons}-person motions"
+                )
+            dataset.clip(action, 0)  # raises when the data set has no clip of the action
+        name = "synthetic" if dataset is None else f"{dataset.name}:{dataset.split}"
+
+        def generated_and_nearest() -> Clip:
+            generated = model.serve(request)[0]
+            clips = self.training_clips(action, persons, dataset)
+            if clips[0].skeleton.num_joints != generated.skeleton.num_joints:
+                raise ValueError(
+                    f"the data set's clips have {clips[0].skeleton.num_joints} joints, model A's "
+                    f"{generated.skeleton.num_joints}"
+                )
+            found = nearest_training_clip(generated.joints, [c.joints for c in clips],
+                                          generated.skeleton)  # fmt: skip
+            real = clips[found.index]
+            frames = generated.num_frames
+            window = real.joints[:, found.start : found.start + frames]
+            label = real.metadata.get("name", f"clip {found.index}")
+            titles = (f"nearest · {label} · {found.distance:.3f} m", f"generated · {title}")
+            placed = _placed_like(real, window, generated, found.order)
+            return _pair_clip(placed, generated, titles, CompareMode.NEAREST, centre=False,
+                              nearest=found, data=name)  # fmt: skip
+
+        return generated_and_nearest
+
+    def training_clips(
+        self, action: str, persons: int, dataset: CacheClips | None = None
+    ) -> list[Motion]:
+        """The clips of ``action`` in ``dataset`` (None: the synthetic training set, seed
+        `DATA_SEED`), cached; the nearest-clip search runs over them."""
+        key = (SYNTHETIC if dataset is None else dataset.spec, action, persons)
+        if key not in self._training_clips:
+            if dataset is None:
+                clips = [real_clip(action, persons, i) for i in range(SYNTHETIC_CLIPS_PER_ACTION)]
+                for i, clip in enumerate(clips):
+                    clip.metadata.setdefault("name", f"clip {i}")
+            else:
+                clips = list(dataset.by_action.get(action, ()))
+            if not clips:
+                raise ValueError(f"the data set has no clips of {action!r}")
+            self._training_clips[key] = clips
+        return self._training_clips[key]
+
     def refresh(self) -> bool:
         """Make and show the pair now, on the calling thread; failures are reported (the
         old pair stays). Returns whether a new pair is shown."""
@@ -544,9 +706,26 @@ class ComparePanel(QWidget):
 
     def _on_generated(self, clip: Clip) -> None:
         (left, right), titles = clip.samples, clip.metadata["titles"]
-        self.info_label.setText(
-            f"{titles[0]}: {left.num_frames} frames\n{titles[1]}: {right.num_frames} frames"
-        )
+        found: NearestClip | None = clip.metadata.get("nearest")
+        if found is not None:
+            self.info_label.setText(
+                f"Nearest {clip.metadata['data']} training clip of {right.action}: "
+                f"{left.metadata.get('name', found.index)}, frames {found.start + 1}–"
+                f"{found.start + left.num_frames}.\nDistance {found.distance:.3f} m: mean "
+                "per-joint position error after aligning root position and heading."
+            )
+            return
+        lines = [f"{titles[0]}: {left.num_frames} frames",
+                 f"{titles[1]}: {right.num_frames} frames"]  # fmt: skip
+        if "model" in clip.metadata:
+            lines.append(f"generated by model A, {clip.metadata['model']}")
+        self.info_label.setText("\n".join(lines))
+
+    @property
+    def nearest(self) -> NearestClip | None:
+        """The nearest training clip on screen (in the nearest-clip mode), else None."""
+        clip = self.state.clip
+        return None if clip is None else clip.metadata.get("nearest")
 
     def flush(self) -> bool:
         """Make a scheduled pair now and wait until it is shown (tests)."""
@@ -561,13 +740,48 @@ class ComparePanel(QWidget):
         self.view.close_plotter()
 
 
-def _pair_clip(left: Motion, right: Motion, titles: tuple[str, str], mode: CompareMode) -> Clip:
-    """Both sides centred on the ground in one `Clip` (its ``motion`` is the longer side)."""
-    left, right = centred(left), centred(right)
+def _pair_clip(
+    left: Motion, right: Motion, titles: tuple[str, str], mode: CompareMode, *,
+    centre: bool = True, **metadata,
+) -> Clip:  # fmt: skip
+    """Both sides (centred on the ground unless told otherwise) in one `Clip` (its
+    ``motion`` is the longer side); ``metadata`` goes into the clip's."""
+    if centre:
+        left, right = centred(left), centred(right)
     longest = left if left.num_frames >= right.num_frames else right
     return Clip(
         motion=longest,
         samples=(left, right),
         persons_per_sample=left.num_persons,
-        metadata={"titles": titles, "mode": mode.value},
+        metadata={"titles": titles, "mode": mode.value, **metadata},
     )
+
+
+def _placed_like(real: Motion, window: np.ndarray, generated: Motion, order) -> Motion:
+    """The real ``window`` aligned as the distance aligns it (`core.memorisation.canonical`:
+    root position and heading), then placed in the generated sample's frame, its persons
+    in the generated sample's order: the two sides overlap where they agree, and their mean
+    per-joint distance is the distance shown."""
+    matched = generated.joints[list(order)]  # generated person order[i] ↔ real person i
+    shift, rotation = canonical_transform(matched, generated.skeleton)
+    placed = canonical(window, generated.skeleton) @ rotation + shift
+    placed = placed[np.argsort(order)]
+    return Motion(placed.astype(np.float32), real.skeleton, real.fps, real.action, real.seed,
+                  dict(real.metadata))  # fmt: skip
+
+
+def _same_length(titles) -> tuple[str, ...]:
+    """The titles padded with spaces to one length: a title that does not fit its view is
+    drawn smaller (`TITLE_FONT_PX` at most); in a monospaced font, titles of one length
+    have one width, so both sides shrink alike."""
+    width = max(len(t) for t in titles)
+    return tuple(t.ljust(width) for t in titles)
+
+
+def _compact_combo(parent: QWidget) -> QComboBox:
+    """A combo box that asks for little width (long entries are elided) so that the form's
+    labels keep theirs."""
+    box = QComboBox(parent)
+    box.setSizeAdjustPolicy(QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon)
+    box.setMinimumContentsLength(12)
+    return box

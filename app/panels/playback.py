@@ -1,8 +1,8 @@
-"""`PlaybackBar`: play/pause, step, scrub, speed, loop mode, frame counter and camera."""
+"""`PlaybackBar`: play/pause, step, scrub, speed, loop mode, frame counter, camera and fit."""
 
 from __future__ import annotations
 
-from PySide6.QtCore import QSignalBlocker, Qt, Signal
+from PySide6.QtCore import QSignalBlocker, Qt, QTimer, Signal
 from PySide6.QtGui import QIcon
 from PySide6.QtWidgets import (
     QComboBox,
@@ -21,9 +21,12 @@ from viewers.skeleton_scene import CAMERA_PRESETS
 
 
 class PlaybackBar(QWidget):
-    """The strip under the viewport. ``camera_chosen(str)`` asks for a camera preset."""
+    """The strip under the viewport. ``camera_chosen(str)`` asks for a camera preset (also
+    when the current one is chosen again: it is re-applied); ``fit_requested()`` asks to
+    fit the view to the clip."""
 
     camera_chosen = Signal(str)
+    fit_requested = Signal()
 
     def __init__(self, state: AppState, parent: QWidget | None = None) -> None:
         super().__init__(parent)
@@ -74,7 +77,14 @@ class PlaybackBar(QWidget):
         )
         self.camera_box = QComboBox(self)
         self.camera_box.addItems(CAMERA_PRESETS)
-        self.camera_box.currentTextChanged.connect(self.camera_chosen)
+        self.camera_box.setToolTip("Camera preset; choose it again to re-apply it")
+        self._camera_changed_to: str | None = None
+        self.camera_box.currentTextChanged.connect(self._on_camera_changed)
+        self.camera_box.activated.connect(self._on_camera_activated)
+        self.fit_button = QToolButton(self)
+        self.fit_button.setText("Fit")
+        self.fit_button.setToolTip("Fit the view to every person and frame (F)")
+        self.fit_button.clicked.connect(self.fit_requested)
 
         for widget in (self.first_button, self.back_button, self.play_button):
             row.addWidget(widget)
@@ -87,6 +97,7 @@ class PlaybackBar(QWidget):
         row.addWidget(self.loop_box)
         row.addWidget(QLabel("Camera", self))
         row.addWidget(self.camera_box)
+        row.addWidget(self.fit_button)
 
         state.frame_changed.connect(self._show_frame)
         state.clip_changed.connect(self._show_clip)
@@ -99,6 +110,21 @@ class PlaybackBar(QWidget):
         self._show_playing(state.playing)
         _quietly(self.speed_spin, self.speed_spin.setValue, state.speed)
         self._show_loop_mode(state.loop_mode)
+
+    def _on_camera_changed(self, preset: str) -> None:
+        self._camera_changed_to = preset  # a user's pick is followed by `activated`
+        QTimer.singleShot(0, self._forget_camera_change)
+        self.camera_chosen.emit(preset)
+
+    def _on_camera_activated(self, index: int) -> None:
+        preset = self.camera_box.itemText(index)
+        if preset == self._camera_changed_to:  # already asked for by the change itself
+            self._camera_changed_to = None
+            return
+        self.camera_chosen.emit(preset)  # the current preset chosen again: re-apply it
+
+    def _forget_camera_change(self) -> None:
+        self._camera_changed_to = None
 
     def _on_scrub(self, frame: int) -> None:
         if self.state.num_frames:

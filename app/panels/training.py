@@ -13,6 +13,11 @@ The data is the embedded synthetic data set or a prepared cache folder (``main.p
 picked with "Prepared cache…"): the request's ``data`` is then the folder, its ``train``
 split is trained on, and the persons box offers only the cache's person count.
 
+The Model box picks the model kind (`core.models.kinds`) and the ablation switches of the
+paper's Tables 3–5 (`SWITCHES`: latent prior, generator tokens, positional encoding,
+interaction, shared latent, discriminator pooling); a switch that does not apply to the kind
+or to the person count is disabled, its tooltip says why, and a new run gets its default.
+
 Plots are redrawn at most every `PLOT_INTERVAL_MS` (events may arrive much faster).
 """
 
@@ -23,12 +28,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyqtgraph as pg
 import torch
 from PySide6.QtCore import Qt, QTimer, Signal
 from PySide6.QtWidgets import (
+    QCheckBox,
     QComboBox,
     QDoubleSpinBox,
     QFileDialog,
@@ -55,8 +62,9 @@ from app.training import (
 from core.data.cache import MANIFEST, read_manifest
 from core.hardware import PRECISIONS, resolve_precision
 from core.models.kernels import KERNELS
-from core.training import Progress
-from viewers.training_plot import read_metrics
+
+if TYPE_CHECKING:  # core.training is imported when a run starts, not with the window
+    from core.training import Progress
 
 PLOT_INTERVAL_MS = 250
 RATE_WINDOW_S = 10.0  # iterations/s is measured over this much recent wall time
@@ -80,6 +88,42 @@ STEP_KEYS = ("d_loss", "g_loss", "d_real", "d_fake")
 SCORE_KEYS = ("val_accuracy", "raw_val_accuracy", "val_fid_w", "raw_val_fid_w")
 DEFAULT_EMA_DECAY = 0.0  # off until it is shown to help (docs/training.md)
 DEFAULT_EVAL_EVERY = 500
+
+
+@dataclass(frozen=True)
+class Switch:
+    """An ablation switch of the Model box: a config field of ``kinds`` (``model``: of the
+    kind's model config, else of `TrainingConfig`), its choices (the first is the default),
+    whether it needs several persons, and its paper row."""
+
+    field: str
+    label: str
+    choices: tuple
+    kinds: tuple[str, ...]
+    model: bool
+    several_persons: bool
+    paper: str
+
+
+GAN_KINDS = ("actformer", "csgn")
+SWITCHES = (
+    Switch("prior", "Latent prior", ("gp", "gaussian"), GAN_KINDS, False, False,
+           "gaussian: white-noise latents, Table 3 (1)"),
+    Switch("tokens", "Generator tokens", ("vector", "graphconv"), ("actformer",), True, False,
+           "graphconv: graph convolutions and graph upsampling, the T-Former kept, Table 3 (2)"),
+    Switch("positional_encoding", "Positional encoding", ("factored", "independent",
+           "sinusoidal"), ("actformer",), True, False,
+           "sinusoidal: fixed, Table 3 (3) / Table 4 (8); independent (several persons): "
+           "Table 4 (9)"),
+    Switch("interaction", "Interaction", ("iformer", "concat"), ("actformer",), True, True,
+           "concat: persons concatenated in one token, no I-Former, Table 5 (2)"),
+    Switch("shared_latent", "Shared latent z", (True, False), ("actformer",), True, True,
+           "off: one latent sequence per person, Table 5 (1)"),
+    Switch("discriminator_pooling", "Discriminator", ("concat", "avg", "max", "attention"),
+           GAN_KINDS, False, True,
+           "avg / max / attention: one per-person discriminator, features pooled, Table 4 "
+           "(5)-(7)"),
+)  # fmt: skip
 
 
 def format_duration(seconds: float | None) -> str:
@@ -176,6 +220,7 @@ class TrainingPanel(QWidget):
 
         layout = QVBoxLayout(self)
         layout.addWidget(self._build_run_box())
+        layout.addWidget(self._build_model_box())
         layout.addLayout(self._build_buttons())
         self.status_label = QLabel("not running", self)
         self.status_label.setWordWrap(True)
@@ -277,6 +322,36 @@ class TrainingPanel(QWidget):
         form.addRow("Folder", folder_row)
         return box
 
+    def _build_model_box(self) -> QGroupBox:
+        from core.models.kinds import KINDS
+
+        box = QGroupBox("Model", self)
+        form = QFormLayout(box)
+        self.model_box = QComboBox(box)
+        for name, kind in KINDS.items():
+            self.model_box.addItem(name, name)
+            index = self.model_box.count() - 1
+            self.model_box.setItemData(index, kind.description, Qt.ItemDataRole.ToolTipRole)
+        self.model_box.setToolTip("The model kind to train (a resumed run keeps its own)")
+        self.model_box.currentIndexChanged.connect(self._update_switches)
+        form.addRow("Model", self.model_box)
+        self.switch_widgets: dict[str, QComboBox | QCheckBox] = {}
+        for switch in SWITCHES:
+            if switch.field == "shared_latent":
+                widget = QCheckBox("one z for all persons", box)
+                widget.setChecked(True)
+                widget.toggled.connect(self._update_switches)
+            else:
+                widget = QComboBox(box)
+                for choice in switch.choices:
+                    widget.addItem(str(choice), choice)
+                widget.currentIndexChanged.connect(self._update_switches)
+            self.switch_widgets[switch.field] = widget
+            form.addRow(switch.label, widget)
+        self.persons_box.currentIndexChanged.connect(self._update_switches)
+        self._update_switches()
+        return box
+
     def _build_buttons(self) -> QVBoxLayout:
         self.start_button = QPushButton("Start", self)
         self.start_button.setToolTip("Train a new model into the run folder")
@@ -343,6 +418,8 @@ class TrainingPanel(QWidget):
             checkpoint_every=self.checkpoint_spin.value(),
             resume=resume,
             options={} if resume else self.training_options(),
+            model=self.model_box.currentData(),
+            model_options={} if resume else self.model_options(),
         )
 
     def training_options(self) -> dict:
@@ -353,7 +430,59 @@ class TrainingPanel(QWidget):
             "precision": self.precision_box.currentData(),
             "ema_decay": self.ema_spin.value(),
             "eval_every": self.eval_spin.value(),
+            **self._switch_values(model=False),
         }
+
+    def model_options(self) -> dict:
+        """The ablation switches of the model's config that apply and are switched away from
+        their defaults (for a new run)."""
+        return self._switch_values(model=True)
+
+    def _switch_values(self, model: bool) -> dict:
+        """The switches (of the model config, or else of `TrainingConfig`) that apply and
+        are not at their default."""
+        values = {}
+        for switch in SWITCHES:
+            value = _value(self.switch_widgets[switch.field])
+            applies = switch.model == model and self.switch_applies(switch.field)
+            if applies and value != switch.choices[0]:
+                values[switch.field] = value
+        return values
+
+    def switch_applies(self, name: str) -> bool:
+        """Whether ablation switch ``name`` applies to the chosen kind and person count (and
+        the other switches: a shared latent only with I-Former interaction)."""
+        return not self._why_not(next(s for s in SWITCHES if s.field == name))
+
+    def _why_not(self, switch: Switch) -> str:
+        """Why ``switch`` does not apply now ("" when it does)."""
+        kind, persons = self.model_box.currentData(), self.persons_box.currentData() or 1
+        if kind not in switch.kinds:
+            return f"not a switch of {kind} (only of {', '.join(switch.kinds)})"
+        if switch.several_persons and persons == 1:
+            return "needs several persons"
+        interaction = self.switch_widgets["interaction"]
+        if switch.field == "shared_latent" and _value(interaction) == "concat":
+            return "concatenated persons have one token stream, hence one latent"
+        return ""
+
+    def _update_switches(self, *_) -> None:
+        """Enable the switches that apply, with the paper row (or the reason) as tooltip;
+        "independent" encodings only for several persons."""
+        if not hasattr(self, "switch_widgets") or not hasattr(self, "model_box"):
+            return
+        idle = self.controller.status == TrainingStatus.IDLE
+        single = (self.persons_box.currentData() or 1) == 1
+        pe = self.switch_widgets["positional_encoding"]
+        item = pe.model().item(pe.findData("independent"))
+        item.setEnabled(not single)
+        if single and pe.currentData() == "independent":
+            _quietly_set(pe, pe.findData("factored"))
+        for switch in SWITCHES:
+            widget, why = self.switch_widgets[switch.field], self._why_not(switch)
+            widget.setEnabled(idle and not why)
+            widget.setToolTip(switch.paper + (f" — off here: {why}" if why else ""))
+        self.model_box.setEnabled(idle)
 
     def start(self, resume: bool = False) -> bool:
         """Start a new run (or resume the folder's); errors are reported. Returns whether
@@ -477,6 +606,7 @@ class TrainingPanel(QWidget):
             if self.cache is not None
             else "Persons per clip of the synthetic data set"
         )
+        self._update_switches()  # the switches that need several persons
 
     def _ask_folder(self, start: str) -> str | None:
         folder = QFileDialog.getExistingDirectory(self, "Run folder", start)
@@ -494,6 +624,8 @@ class TrainingPanel(QWidget):
         self.total = total
         self._rate_samples = [(time.monotonic(), first)]
         if first > 0:  # a resumed run: its history (the log was cut back to the checkpoint)
+            from viewers.training_plot import read_metrics  # matplotlib: only when needed
+
             try:
                 rows = read_metrics(self.controller.request.out_dir)
             except (OSError, ValueError):
@@ -577,6 +709,7 @@ class TrainingPanel(QWidget):
         self.pause_button.setEnabled(status in (TrainingStatus.RUNNING, TrainingStatus.PAUSED))
         self.stop_button.setEnabled(active and status != TrainingStatus.STOPPING)
         self.pause_button.setText("Continue" if status == TrainingStatus.PAUSED else "Pause")
+        self._update_switches()
         for widget in (
             self.data_box,
             self.persons_box,
@@ -604,6 +737,10 @@ class TrainingPanel(QWidget):
 def _new_run_folder() -> str:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     return str(Path.home() / "ActFormerRuns" / f"run-{stamp}")
+
+
+def _value(widget: QComboBox | QCheckBox):
+    return widget.isChecked() if isinstance(widget, QCheckBox) else widget.currentData()
 
 
 def _quietly_set(box: QComboBox, index: int) -> None:

@@ -35,7 +35,6 @@ BABEL (``train.json``, ``val.json``, ... as released)
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections import Counter
@@ -46,6 +45,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from core import schema
 from core.data.cache import Clip
 from core.data.sources import (
     Adapter,
@@ -63,6 +63,7 @@ from core.geometry import (
     matrix_to_rot6d,
     resample_rotations,
 )
+from core.npz import read_npz
 from core.representations import rest_offsets_from_joints
 from core.skeleton import SMPL24
 
@@ -92,7 +93,7 @@ def load_rest_joints(path: str | os.PathLike | None = None) -> np.ndarray:
     """
     path = Path(path) if path is not None else REST_JOINTS_FILE
     try:
-        info = json.loads(path.read_text(encoding="utf-8"))
+        info = schema.read_json_file(path, AMASSError, what="rest skeleton")
         joints = np.asarray(info["joints"], dtype=np.float64)
         names = tuple(info.get("joint_names", SMPL24.joint_names))
     except (OSError, ValueError, KeyError, TypeError) as exc:
@@ -177,30 +178,30 @@ def truncate_to_smpl(poses: np.ndarray) -> np.ndarray:
     return out
 
 
+_RATE_KEYS = ("mocap_framerate", "mocap_frame_rate")
+
+
 def read_amass_npz(path: str | os.PathLike) -> SMPLSequence:
     """Read one AMASS sequence (``allow_pickle=False``; SMPL-H truncated to SMPL)."""
     path = Path(path)
-    try:
-        npz = np.load(path, allow_pickle=False)
-    except FileNotFoundError:
-        raise AMASSError(f"{path}: file not found") from None
-    except Exception as exc:  # noqa: BLE001 - numpy raises many types for bad archives
-        raise AMASSError(f"{path}: not a readable .npz file ({exc})") from None
-    with npz:
-        files = set(npz.files)
-        rate_key = next((k for k in ("mocap_framerate", "mocap_frame_rate") if k in files), None)
-        missing = [k for k in ("poses", "trans") if k not in files] + (
-            [] if rate_key else ["mocap_framerate"]
-        )
-        if missing:
-            raise AMASSError(f"{path}: missing field(s) {', '.join(missing)}; expected poses "
-                             "(T, 156), trans (T, 3) and mocap_framerate")  # fmt: skip
-        try:
-            poses = np.asarray(npz["poses"], dtype=np.float64)
-            trans = np.asarray(npz["trans"], dtype=np.float64)
-            fps = float(npz[rate_key])
-        except (ValueError, TypeError) as exc:
-            raise AMASSError(f"{path}: unreadable fields ({exc})") from None
+    npz = read_npz(path, AMASSError, (), ("poses", "trans", *_RATE_KEYS), "AMASS .npz file")
+    rate_key = next((k for k in _RATE_KEYS if k in npz), None)
+    missing = [k for k in ("poses", "trans") if k not in npz] + (
+        [] if rate_key else ["mocap_framerate"]
+    )
+    if missing:
+        raise AMASSError(f"{path}: missing field(s) {', '.join(missing)}; expected poses "
+                         "(T, 156), trans (T, 3) and mocap_framerate")  # fmt: skip
+    for key in ("poses", "trans", rate_key):
+        if npz[key].dtype.kind not in "fiu":
+            raise AMASSError(f"{path}: field {key!r} holds {npz[key].dtype}, expected numbers")
+    if npz[rate_key].size != 1:
+        raise AMASSError(f"{path}: field {rate_key!r} has shape {npz[rate_key].shape}, "
+                         "expected one number")  # fmt: skip
+    with np.errstate(all="ignore"):
+        poses = npz["poses"].astype(np.float64)
+        trans = npz["trans"].astype(np.float64)
+        fps = float(npz[rate_key].reshape(()))
     if poses.ndim != 2 or poses.shape[1] not in ACCEPTED_POSE_WIDTHS:
         raise AMASSError(f"{path}: field 'poses' has shape {poses.shape}, expected (T, 156) "
                          "(SMPL-H), (T, 72) or (T, 165)")  # fmt: skip
@@ -208,8 +209,9 @@ def read_amass_npz(path: str | os.PathLike) -> SMPLSequence:
         raise AMASSError(
             f"{path}: field 'trans' has shape {trans.shape}, expected ({poses.shape[0]}, 3)"
         )
-    if not (math.isfinite(fps) and fps > 0):
-        raise AMASSError(f"{path}: field '{rate_key}' is {fps}, expected a positive frame rate")
+    if not (math.isfinite(fps) and 1 <= fps <= 10_000):
+        raise AMASSError(f"{path}: field '{rate_key}' is {fps}, expected a frame rate in "
+                         "1..10000")  # fmt: skip
     if not (np.isfinite(poses).all() and np.isfinite(trans).all()):
         raise AMASSError(f"{path}: 'poses' or 'trans' holds non-finite values")
     if poses.shape[0] == 0:
@@ -282,12 +284,7 @@ def _seconds(label: dict, key: str, where: str) -> float:
 def read_babel_json(path: str | os.PathLike) -> list[BabelSequence]:
     """Parse one BABEL label file into sequences and their labelled segments."""
     path = Path(path)
-    try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise BABELError(f"{path}: file not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise BABELError(f"{path}: not a readable JSON file ({exc})") from None
+    raw = schema.read_json_file(path, BABELError, max_bytes=1 << 30, what="BABEL label file")
     if not isinstance(raw, dict):
         raise BABELError(f"{path}: expected an object {{babel_sid: sequence}}")
     out = []
@@ -351,10 +348,7 @@ def read_category_file(path: str | os.PathLike) -> tuple[str, ...]:
     except OSError as exc:
         raise BABELError(f"{path}: cannot read the category list ({exc})") from None
     if path.suffix.lower() == ".json":
-        try:
-            cats = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise BABELError(f"{path}: not valid JSON ({exc})") from None
+        cats = schema.parse_json(text, str(path), BABELError)
         if not isinstance(cats, list) or not all(isinstance(c, str) for c in cats):
             raise BABELError(f"{path}: expected a JSON list of category names")
     else:

@@ -37,7 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
+from core import schema
+from core.checkpoint import SKELETON_SPEC
 from core.motion import Motion
+from core.npz import read_npz
 from core.skeleton import BUILTIN_SKELETONS, Skeleton
 
 CACHE_FORMAT = "actformer-lab-dataset-cache"
@@ -112,8 +115,8 @@ def check_output_folder(out: str | os.PathLike) -> None:
 
 def is_cache(folder: str | os.PathLike) -> bool:
     try:
-        manifest = json.loads((Path(folder) / MANIFEST).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        manifest = schema.read_json_file(Path(folder) / MANIFEST, CacheError, what="manifest")
+    except CacheError:
         return False
     return isinstance(manifest, dict) and manifest.get("format") == CACHE_FORMAT
 
@@ -323,7 +326,41 @@ class CacheWriter:
 # --- reading --------------------------------------------------------------------------------
 
 
+_SPLIT_SPEC = schema.Object({
+    "file": schema.Field(schema.Str(255, nonempty=True)),
+    "clips": schema.Field(schema.Int(0, 1 << 40)),
+    "frames": schema.Field(schema.Int(0, 1 << 40)),
+    "class_counts": schema.Field(schema.List(schema.Int(0, 1 << 40), 0, 100_000), False),
+})  # fmt: skip
+_PAIR = schema.List(schema.Int(0, 10_000), 2, 2)
+MANIFEST_SPEC = schema.Object({
+    "format": schema.Field(schema.Str(64, choices=(CACHE_FORMAT,))),
+    "version": schema.Field(schema.Int(0, 1 << 20)),
+    "dataset": schema.Field(schema.Str(256)),
+    "name": schema.Field(schema.Str(256)),
+    "skeleton": schema.Field(SKELETON_SPEC),
+    "representation": schema.Field(schema.Str(16, choices=REPRESENTATIONS)),
+    "persons": schema.Field(schema.Int(1, 64)),
+    "vertices": schema.Field(schema.Int(1, 10_001)),
+    "channels": schema.Field(schema.Int(1, 16)),
+    "fps": schema.Field(schema.Number(0, 10_000, open_lo=True)),
+    "classes": schema.Field(schema.List(schema.Str(1024, nonempty=True), 1, 100_000)),
+    "splits": schema.Field(schema.Map(_SPLIT_SPEC, max_keys=64, key_len=64)),
+    "options": schema.Field(schema.Map(schema.AnyJSON()), False),
+    "extra": schema.Field(schema.Object({
+        "rest_joints": schema.Field(schema.List(schema.List(schema.Number(-1e4, 1e4), 3, 3),
+                                                1, 10_000), False),
+        "graph_edges": schema.Field(schema.List(_PAIR, 0, 100_000), False),
+    }, extra=schema.AnyJSON()), False),
+    "source": schema.Field(schema.Str(1 << 16), False),
+    "source_files": schema.Field(schema.Map(schema.Str(256), max_keys=10_000_000), False),
+    "skipped": schema.Field(schema.List(schema.AnyJSON(), 0, 10_000_000), False),
+})  # fmt: skip
+
+
 def read_manifest(folder: str | os.PathLike) -> dict:
+    """The manifest of a cache folder, checked (`MANIFEST_SPEC`, and its sizes against its
+    skeleton and representation); `CacheError` names the file and the field."""
     folder = Path(folder)
     path = folder / MANIFEST
     if not folder.is_dir():
@@ -331,17 +368,30 @@ def read_manifest(folder: str | os.PathLike) -> dict:
         hint = (f"; an interrupted prepare left the previous cache at {backup}"
                 if backup.is_dir() else "")  # fmt: skip
         raise CacheError(f"{folder}: cache folder not found{hint}")
-    try:
-        manifest = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise CacheError(f"{folder}: not a prepared cache ({MANIFEST} not found)") from None
-    except (OSError, ValueError) as exc:
-        raise CacheError(f"{path}: unreadable manifest ({exc})") from None
+    if not path.is_file():
+        raise CacheError(f"{folder}: not a prepared cache ({MANIFEST} not found)")
+    manifest = schema.read_json_file(path, CacheError, what="manifest")
     if not isinstance(manifest, dict) or manifest.get("format") != CACHE_FORMAT:
         raise CacheError(f"{path}: expected a manifest with format {CACHE_FORMAT!r}")
     if manifest.get("version") != CACHE_VERSION:
         raise CacheError(f"{path}: cache version {manifest.get('version')!r}, this program "
                          f"reads version {CACHE_VERSION}; prepare the cache again")  # fmt: skip
+    schema.check(manifest, MANIFEST_SPEC, str(path), CacheError)
+    try:
+        skeleton = Skeleton.from_dict(manifest["skeleton"])
+    except ValueError as exc:
+        raise CacheError(f"{path}: field 'skeleton': {exc}") from None
+    joints = skeleton.num_joints
+    expected = (joints, 3) if manifest["representation"] == "limbs" else (joints + 1, 6)
+    if (manifest["vertices"], manifest["channels"]) != expected:
+        raise CacheError(f"{path}: fields 'vertices', 'channels' must be {expected} for a "
+                         f"{manifest['representation']} cache of {joints} joints, got "
+                         f"{(manifest['vertices'], manifest['channels'])}")  # fmt: skip
+    for split, entry in manifest["splits"].items():
+        file = entry["file"]
+        if not file.endswith(".npz") or "/" in file or "\\" in file or file.startswith("."):
+            raise CacheError(f"{path}: field 'splits.{split}.file' must be a file name in the "
+                             f"cache folder ending in .npz, got {file[:60]!r}")  # fmt: skip
     return manifest
 
 
@@ -367,13 +417,66 @@ def manifest_skeleton(manifest: dict) -> Skeleton:
 
 
 def read_split_arrays(folder: Path, manifest: dict, split: str, keys: tuple[str, ...]) -> dict:
-    """The named arrays of one split file (see the layout above)."""
-    path = folder / manifest["splits"][split]["file"]
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            return {k: npz[k] for k in keys}
-    except (OSError, ValueError, KeyError) as exc:
-        raise CacheError(f"{path}: unreadable split file ({exc})") from None
+    """The named arrays of one split file (see the layout above), read eagerly and checked
+    against each other and the manifest (shapes, dtypes, finite values, offsets that cut
+    the frames into the split's clips, labels that index the classes): `CacheError`."""
+    entry = manifest["splits"][split]
+    path = folder / entry["file"]
+    needed = tuple(dict.fromkeys((*keys, "offsets")))
+    arrays = read_npz(path, CacheError, needed, what="cache split file")
+    clips = entry["clips"]
+    if clips < 1:
+        raise CacheError(f"{path}: the manifest lists no clips in split {split!r}")
+    persons, joints = manifest["persons"], len(manifest["skeleton"]["joint_names"])
+    shapes = {
+        "data": ("f", ("frames", persons, manifest["vertices"], manifest["channels"])),
+        "joints": ("f", ("frames", persons, joints, 3)),
+        "offsets": ("iu", (clips + 1,)),
+        "labels": ("iu", (clips,)),
+        "bone_lengths": ("f", (clips, persons, joints)),
+        "origins": ("f", (clips, 3)),
+        "names": ("U", (clips,)),
+    }
+    frames = None
+    for key in needed:
+        array = arrays[key]
+        kinds, shape = shapes.get(key, ("", None))
+        if shape is None:
+            continue
+        first = array.shape[0] if array.ndim else -1  # a scalar matches no shape
+        want = tuple(first if d == "frames" else d for d in shape)
+        if (
+            array.dtype.kind not in kinds
+            or array.shape != want
+            or (kinds == "f" and array.dtype != np.float32)
+        ):
+            text = ", ".join(str(d) for d in shape)
+            raise CacheError(f"{path}: field {key!r}: expected {kinds}-kind ({text}), got "
+                             f"{array.dtype} {array.shape}")  # fmt: skip
+        if shape[0] == "frames":
+            if frames is not None and array.shape[0] != frames:
+                raise CacheError(f"{path}: field {key!r}: {array.shape[0]} frames, 'data' or "
+                                 f"'joints' has {frames}")  # fmt: skip
+            frames = array.shape[0]
+        if kinds == "f" and not np.isfinite(array).all():
+            raise CacheError(f"{path}: field {key!r}: NaN or infinite values")
+    offsets = arrays["offsets"].astype(np.int64)
+    total = entry["frames"] if frames is None else frames
+    if offsets[0] != 0 or offsets[-1] != total or np.any(np.diff(offsets) < 1):
+        raise CacheError(f"{path}: field 'offsets': expected increasing clip starts from 0 to "
+                         f"{total} frames")  # fmt: skip
+    arrays["offsets"] = offsets
+    if "labels" in arrays:
+        labels = arrays["labels"]
+        classes = len(manifest["classes"])
+        if labels.size and (labels.min() < 0 or labels.max() >= classes):
+            bad = labels[(labels < 0) | (labels >= classes)][0]
+            raise CacheError(f"{path}: field 'labels': expected class indices in "
+                             f"0..{classes - 1}, found {bad}")  # fmt: skip
+        arrays["labels"] = labels.astype(np.int64)
+    if "bone_lengths" in arrays and (arrays["bone_lengths"] < 0).any():
+        raise CacheError(f"{path}: field 'bone_lengths': negative lengths")
+    return {k: arrays[k] for k in keys}
 
 
 def load_cache_motions(folder: str | os.PathLike, split: str | None = None) -> list[Motion]:

@@ -36,6 +36,7 @@ from core.data.humanact12 import (
 from core.data.sources import Adapter, DataSource, PrepareError, Skipped, limb_clip, register
 from core.geometry import detect_up_axis, up_axis_rotation
 from core.motion import Motion
+from core.npz import read_npz
 from core.skeleton import Skeleton
 
 GTA_RELEASE_ORDER = (
@@ -104,21 +105,19 @@ def read_gta_sample(
         label = _first(obj, LABEL_KEYS, path, "label")
         fps = obj.get("fps", DEFAULT_FPS)
     else:
-        try:
-            npz = np.load(path, allow_pickle=False)
-        except FileNotFoundError:
-            raise GTAError(f"{path}: file not found") from None
-        except Exception as exc:  # noqa: BLE001
-            raise GTAError(f"{path}: not a readable .npz file ({exc})") from None
-        with npz:
-            joints = np.asarray(_first(npz, JOINT_KEYS, path, "joints"))
-            label = _first(npz, LABEL_KEYS, path, "label")
-            label = label.item() if isinstance(label, np.ndarray) and label.ndim == 0 else label
-            fps = npz["fps"] if "fps" in npz.files else DEFAULT_FPS
+        npz = read_npz(path, GTAError, (), (*JOINT_KEYS, *LABEL_KEYS, "fps"), "GTA .npz file")
+        joints = _first(npz, JOINT_KEYS, path, "joints")
+        label = _first(npz, LABEL_KEYS, path, "label")
+        if joints.dtype.kind not in "fiu" or label.dtype.kind not in "iuUS" or label.size != 1:
+            raise GTAError(f"{path}: expected numeric joints and one label, got {joints.dtype} "
+                           f"joints and a {label.dtype} {label.shape} label")  # fmt: skip
+        label = label.reshape(()).item()
+        fps = npz["fps"] if "fps" in npz else DEFAULT_FPS
     try:
-        joints = np.asarray(joints, dtype=np.float64)
+        with np.errstate(all="ignore"):
+            joints = np.asarray(joints, dtype=np.float64)
         fps = float(np.asarray(fps).reshape(()))
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise GTAError(f"{path}: unreadable joints or fps ({exc})") from None
     if joints.ndim == 3:
         joints = joints[None]
@@ -128,8 +127,8 @@ def read_gta_sample(
         )
     if not np.isfinite(joints).all():
         raise GTAError(f"{path}: joints hold non-finite values")
-    if not fps > 0:
-        raise GTAError(f"{path}: fps is {fps}, expected a positive number")
+    if not 1 <= fps <= 10_000:  # also refuses NaN
+        raise GTAError(f"{path}: fps is {fps}, expected a number in 1..10000")
     return joints, label, fps
 
 

@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import importlib
 import io
+import math
 import os
 import pickle
+import pickletools
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -86,10 +88,16 @@ _MODULE_ALIASES = {
 
 
 class RestrictedUnpickler(pickle.Unpickler):
-    """Resolves only numpy arrays, dtypes and scalars; every other global is refused."""
+    """Resolves only numpy arrays, dtypes and scalars; every other global is refused. An
+    array the pickle asks numpy to allocate (``_reconstruct``) may not be larger than the
+    pickle itself (numpy's own pickles ask for an empty one, then fill it)."""
+
+    limit = 0  # bytes: the size of the pickle being read
 
     def find_class(self, module: str, name: str):
         module = _MODULE_ALIASES.get(module, module)
+        if (module, name) == ("numpy._core.multiarray", "_reconstruct"):
+            return self._reconstruct
         if (module, name) in _ALLOWED_GLOBALS:
             return getattr(importlib.import_module(module), name)
         raise PickleRefusedError(
@@ -97,18 +105,44 @@ class RestrictedUnpickler(pickle.Unpickler):
             "numbers and strings are allowed"
         )
 
+    def _reconstruct(self, subtype, shape, dtype):
+        shape = tuple(int(d) for d in (shape if isinstance(shape, tuple | list) else (shape,)))
+        if math.prod(shape) * np.dtype(dtype).itemsize > self.limit:
+            raise ActionPickleError(f"an array of shape {shape} is larger than the pickle")
+        return np._core.multiarray._reconstruct(subtype, shape, dtype)
+
     def persistent_load(self, pid):
         raise PickleRefusedError("refused a persistent reference: not allowed in a data pickle")
 
 
-def restricted_loads(data: bytes, source: str = "<bytes>"):
+def _check_memo_indices(data: bytes, source: str) -> None:
+    """A memo index larger than the pickle makes the unpickler allocate a memo table of that
+    size (gigabytes for a 32-bit index): refuse one before unpickling."""
     try:
-        return RestrictedUnpickler(io.BytesIO(data), encoding="latin1").load()
+        for op, arg, _ in pickletools.genops(data):
+            if op.name in ("PUT", "BINPUT", "LONG_BINPUT") and not 0 <= int(arg) <= len(data):
+                raise ActionPickleError(f"{source}: memo index {arg} is larger than the pickle")
+            if op.name == "STOP":
+                return
+    except ActionPickleError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a damaged pickle raises almost anything
+        text = " ".join(str(exc).split())[:200]
+        raise ActionPickleError(f"{source}: not a readable pickle ({text})") from None
+
+
+def restricted_loads(data: bytes, source: str = "<bytes>"):
+    _check_memo_indices(data, source)
+    unpickler = RestrictedUnpickler(io.BytesIO(data), encoding="latin1")
+    unpickler.limit = len(data)
+    try:
+        return unpickler.load()
     except PickleRefusedError as exc:
         raise PickleRefusedError(f"{source}: {exc}") from None
     except Exception as exc:  # noqa: BLE001 - a damaged pickle raises almost anything
+        text = " ".join(str(exc).split())[:200]  # one line, whatever the pickle held
         raise ActionPickleError(
-            f"{source}: not a readable pickle ({type(exc).__name__}: {exc})"
+            f"{source}: not a readable pickle ({type(exc).__name__}: {text})"
         ) from None
 
 
@@ -138,6 +172,17 @@ def read_action_pickle(path: str | os.PathLike, *, trust_pickle: bool = False) -
     if missing:
         raise ActionPickleError(f"{path}: missing key(s) {', '.join(missing)}; expected "
                                 "'poses', 'joints3D' and 'y'")  # fmt: skip
+    for key in ("poses", "joints3D", "y"):
+        value = obj[key]
+        if not isinstance(value, list | tuple | np.ndarray) or getattr(value, "ndim", 1) == 0:
+            raise ActionPickleError(f"{path}: '{key}' is {type(obj[key]).__name__}, expected "
+                                    "a list with one entry per clip")  # fmt: skip
+    for key in ("poses", "joints3D"):  # arrays only: nested lists can share references
+        if not all(isinstance(a, np.ndarray) and a.dtype.kind in "fiu" for a in obj[key]):
+            raise ActionPickleError(f"{path}: '{key}' holds entries that are not numeric "
+                                    "numpy arrays")  # fmt: skip
+    if not all(isinstance(y, int | np.integer | np.ndarray) and np.size(y) == 1 for y in obj["y"]):
+        raise ActionPickleError(f"{path}: 'y' holds entries that are not single integers")
     n = len(obj["poses"])
     if len(obj["joints3D"]) != n or len(obj["y"]) != n:
         raise ActionPickleError(f"{path}: 'poses', 'joints3D' and 'y' have {n}, "
@@ -150,7 +195,7 @@ def class_index(label, layout: str, source: str, i: int) -> int:
     classes = LAYOUTS[layout]
     try:
         value = int(np.asarray(label).reshape(()))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ActionPickleError(f"{source}: clip {i}: label {label!r} is not an integer") from None
     if 0 <= value < len(classes):
         return value
@@ -177,7 +222,7 @@ def action_pickle_clips(
         try:
             poses = np.asarray(poses, dtype=np.float64)
             joints = np.asarray(joints, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ActionPickleError(f"{source}: clip {i}: poses / joints3D are not numeric "
                                     f"arrays ({exc})") from None  # fmt: skip
         t = poses.shape[0] if poses.ndim == 2 else -1
@@ -192,8 +237,13 @@ def action_pickle_clips(
     c = up_axis_rotation(up_axis)
     for i, (poses, joints) in enumerate(zip(data["poses"], joints_all, strict=True)):
         label = class_index(data["y"][i], layout, source, i)
-        rep, _, origin = smpl_features(np.asarray(poses, np.float64), joints[:, 0], rest, c)
-        yield i, rep, (joints @ c.T).astype(np.float32), origin, label
+        with np.errstate(all="ignore"):
+            rep, _, origin = smpl_features(np.asarray(poses, np.float64), joints[:, 0], rest, c)
+            joints = (joints @ c.T).astype(np.float32)
+        if not (np.isfinite(rep).all() and np.isfinite(origin).all() and np.isfinite(joints).all()):
+            raise ActionPickleError(f"{source}: clip {i}: values too large (the features "
+                                    "overflow)")  # fmt: skip
+        yield i, rep, joints, origin, label
 
 
 # --- the humanact12 data source -----------------------------------------------------------

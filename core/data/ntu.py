@@ -57,6 +57,7 @@ class NTUError(ValueError):
 
 NTU_FPS = 30.0
 NTU_JOINTS = 25
+MAX_TRACK_BYTES = 256 << 20  # dense per-body tracks (frames, 25, 3) of one file, all bodies
 MAX_COORDINATE_M = 1e4  # camera-space positions beyond this are corrupt (Kinect sees < 10 m)
 BODY_INFO_FIELDS = (
     "bodyID", "clipedEdges", "handLeftConfidence", "handLeftState", "handRightConfidence",
@@ -219,6 +220,10 @@ def parse_skeleton_text(text: str, source: str = "<string>") -> NTUSequence:
     extra = lines.rest_is_blank()
     if extra is not None:
         raise lines.error(extra, f"end of file after {frames} frames", "more text")
+    if len(tracks) * frames * NTU_JOINTS * 3 * 8 > MAX_TRACK_BYTES:  # before allocating them
+        raise NTUError(f"{source}: {len(tracks)} body IDs over {frames} frames would need "
+                       f"more than {MAX_TRACK_BYTES >> 20} MiB of tracks; expected a few "
+                       "bodies (a damaged file?)")  # fmt: skip
     bodies_out = []
     for key, per_frame in tracks.items():
         joints = np.full((frames, NTU_JOINTS, 3), np.nan)

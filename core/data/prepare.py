@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +31,8 @@ from core.data.sources import (
     limb_clip,
     registered_sources,
 )
+
+PROBED_PERSONS = 5  # person counts tried when a source gives nothing, to say which would work
 
 __all__ = ["PrepareError", "PrepareResult", "Skipped", "limb_clip", "prepare", "preparable_sources"]
 
@@ -70,6 +73,58 @@ class _LazyWriter:
             self.writer.__exit__(None, None, None)
 
 
+def _count(n: int, unit: str) -> str:
+    return f"{n} {unit}{'' if n == 1 else 's'}"
+
+
+def _why_nothing(
+    data_source: DataSource,
+    source: Path,
+    adapter: Adapter,
+    split: str | None,
+    options: dict,
+    skipped: list[Skipped],
+) -> str:
+    """Why a source gave no clip: the commonest skip reasons, or else the person counts
+    whose selection does hold input (each probed by building the source's adapter again)."""
+    if skipped:
+        reasons: Counter[str] = Counter()
+        example: dict[str, str] = {}
+        for item in skipped:
+            reason = item.reason.removeprefix(f"{item.path}: ")  # messages that name the file
+            reasons[reason] += 1
+            example.setdefault(reason, Path(item.path).name)
+        common = "; ".join(f"{n} × {r} (e.g. {example[r]})" for r, n in reasons.most_common(3))
+        more = f"; {len(reasons) - 3} other reasons" if len(reasons) > 3 else ""
+        if len(skipped) == 1:
+            (reason,) = reasons
+            return f"its one {adapter.unit} was skipped: {example[reason]}: {reason}"
+        return f"all {_count(len(skipped), adapter.unit)} skipped: {common}{more}"
+    hits = []
+    for persons in range(1, PROBED_PERSONS + 1 if adapter.total == 0 else 1):
+        if persons == adapter.persons:
+            continue
+        try:
+            other = data_source.adapter(source, persons, split, **options)
+        except (ValueError, OSError):  # that person count is not offered
+            continue
+        if other.total > 0:
+            hits.append((persons, other))
+    none_here = f"{_count(adapter.total, adapter.unit)} found for {adapter.name}"
+    if len(hits) == 1:
+        persons, other = hits[0]
+        return (f"{_count(other.total, other.unit)} found, all in {persons}-person classes "
+                f"({other.name}; none in {adapter.name}): pass --persons {persons}")  # fmt: skip
+    if hits:
+        found = ", ".join(
+            f"{_count(o.total, o.unit)} for --persons {p} ({o.name})" for p, o in hits
+        )
+        return f"{none_here}, but {found}: pass one of these with --persons"
+    if adapter.total:
+        return f"{none_here}, none gave a clip or a reason"
+    return f"{none_here}, and none for other --persons values"
+
+
 def prepare(
     dataset: str,
     source: str | os.PathLike,
@@ -102,9 +157,8 @@ def prepare(
                 else:
                     lazy.add(item)
         if lazy.writer is None:
-            reasons = "; ".join(f"{s.path}: {s.reason}" for s in skipped[:3])
-            raise PrepareError(f"{source}: no clip could be prepared ({len(skipped)} skipped"
-                               f"{': ' + reasons if reasons else ''})")  # fmt: skip
+            why = _why_nothing(known[dataset], source, adapter, split, options, skipped)
+            raise PrepareError(f"{source}: no clip could be prepared: {why}")
         files = adapter.source_files()
         base = (source if source.is_dir() else source.parent).resolve()
         hashes = {}

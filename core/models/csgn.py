@@ -26,26 +26,21 @@ from torch import nn
 
 from core.models.action2motion import Representation, shape_motion_output, validate_motion_fields
 from core.models.discriminator import DiscriminatorConfig
-from core.skeleton import (
-    NTU25,
-    SMPL24_WITH_TRANSLATION_EDGES,
-    adjacency_from_edges,
-    coarsening_pyramid,
-    hop_partitions,
-)
+from core.models.graph_layers import GraphConv, default_edges, upsampling_levels
+from core.skeleton import adjacency_from_edges, coarsening_pyramid
+
+__all__ = [  # the graph blocks live in core.models.graph_layers; named here for old imports
+    "CSGNConfig",
+    "CSGNGenerator",
+    "ConditionalBatchNorm",
+    "GraphConv",
+    "UpsamplingBlock",
+    "default_edges",
+    "discriminator_config",
+    "upsampling_levels",
+]
 
 SLOPE = 0.2  # negative slope of the leaky ReLUs
-
-
-def default_edges(vertices: int, representation: str) -> list[tuple[int, int]]:
-    """Built-in vertex graph of a 25-vertex representation: NTU-25 limbs, SMPL-24 + translation."""
-    if vertices == 25:
-        edges = NTU25.bones if representation == "limbs" else SMPL24_WITH_TRANSLATION_EDGES
-        return [tuple(e) for e in edges]
-    raise ValueError(
-        f"CSGNConfig.edges is empty and there is no built-in graph for {vertices} vertices; "
-        "pass the representation's edges"
-    )
 
 
 @dataclass
@@ -115,25 +110,6 @@ def discriminator_config(cfg: CSGNConfig, **overrides) -> DiscriminatorConfig:
     return DiscriminatorConfig(**(fields | overrides))
 
 
-def upsampling_levels(vertices: int, edges) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Graph levels from one vertex up to the full graph, coarsest first.
-
-    Returns one ``(unpooling (V_fine, V_coarse), partitions (2, V_fine, V_fine))`` pair per
-    refinement. The unpooling matrix is the transposed pooling matrix of the coarsening
-    pyramid with rows renormalised, so each fine vertex averages the coarse vertices whose
-    neighbourhood held it.
-    """
-    adjacency = adjacency_from_edges(vertices, edges)
-    pyramid = coarsening_pyramid(adjacency)
-    fine_adjacency = [adjacency] + [level.adjacency for level in pyramid[:-1]]
-    levels = []
-    for level, fine in zip(reversed(pyramid), reversed(fine_adjacency), strict=True):
-        unpool = level.pooling.T.astype(np.float64)
-        unpool = unpool / unpool.sum(1, keepdims=True)
-        levels.append((unpool.astype(np.float32), hop_partitions(fine)))
-    return levels
-
-
 class ConditionalBatchNorm(nn.Module):
     """Batch-norm without affine, then ``γ[label] · x + β[label]``; ``x (N, C, V, T)``."""
 
@@ -148,25 +124,6 @@ class ConditionalBatchNorm(nn.Module):
     def forward(self, x: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
         gamma = self.gamma(labels)[:, :, None, None]
         return gamma * self.norm(x) + self.beta(labels)[:, :, None, None]
-
-
-class GraphConv(nn.Module):
-    """Graph convolution ``out[:, :, v] = Σ_k Σ_w A_k[v, w] · W_k x[:, :, w]``.
-
-    ``x (N, C_in, V, T) → (N, C_out, V, T)``; ``A_k`` are the level's hop partitions
-    ``(K, V, V)``; one 1×1 convolution holds all ``W_k``.
-    """
-
-    def __init__(self, n_in: int, n_out: int, partitions: np.ndarray) -> None:
-        super().__init__()
-        self.register_buffer("partitions", torch.from_numpy(partitions).float())
-        self.n_out = n_out
-        self.linear = nn.Conv2d(n_in, partitions.shape[0] * n_out, 1)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        n, _, v, t = x.shape
-        y = self.linear(x).view(n, -1, self.n_out, v, t)  # (N, K, C_out, V, T)
-        return torch.einsum("kvw,nkcwt->ncvt", self.partitions.to(y.dtype), y)
 
 
 class _ConvNormAct(nn.Module):

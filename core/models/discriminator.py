@@ -6,6 +6,11 @@ temporal convolution per (partition, input joint) and mixes joints with the norm
 partition adjacencies, pooling onto a coarser graph where the pyramid says so
 (NTU-25: 25 → 11 → 5). A final convolution spans all coarse vertices; the scores are
 ``ψ(h) + ⟨embed(label), h⟩`` of the time-pooled features ``h`` (projection discriminator).
+
+``pooling`` other than ``"concat"`` is the permutation-invariant ablation of paper Table 4
+(5)–(7): the same graph network runs on each person alone (weights shared), and the
+persons' features are aggregated by a symmetric function (`PersonPooling`: mean, max, or
+one self-attention layer then the mean) before the projection head.
 Faster computations of the same map, chosen by name: `core.models.kernels`.
 """
 
@@ -24,6 +29,8 @@ from torch.nn.utils.parametrizations import spectral_norm
 from core.skeleton import adjacency_from_edges, coarsening_pyramid, hop_partitions
 
 FilterNorm = Literal["stack", "per-joint"]
+Pooling = Literal["concat", "avg", "max", "attention"]
+POOLINGS: tuple[Pooling, ...] = ("concat", "avg", "max", "attention")
 
 SLOPE = 0.2  # negative slope of every layer's leaky ReLU
 
@@ -38,6 +45,10 @@ class DiscriminatorConfig:
     by that of their stacked matrix (what `torch.nn.utils.parametrizations.spectral_norm`
     does to a grouped convolution, as in the authors' code), which leaves the discriminator
     nearly blind (``docs/training.md``).
+
+    ``pooling``: ``"concat"`` (the paper's discriminator) sees all persons concatenated on
+    the channels; ``"avg"``, ``"max"`` and ``"attention"`` (Table 4 (5)–(7)) run the network
+    on each person and pool their features, invariant to the persons' order.
     """
 
     num_classes: int
@@ -48,6 +59,7 @@ class DiscriminatorConfig:
     widths: tuple[int, ...] = (32, 64, 128, 256, 512)
     use_spectral_norm: bool = True
     filter_norm: FilterNorm = "per-joint"
+    pooling: Pooling = "concat"
 
     def __post_init__(self) -> None:
         self.edges = [tuple(int(v) for v in e) for e in self.edges]
@@ -58,6 +70,13 @@ class DiscriminatorConfig:
             raise ValueError(
                 f"filter_norm must be 'stack' or 'per-joint', got {self.filter_norm!r}"
             )
+        if self.pooling not in POOLINGS:
+            raise ValueError(f"pooling must be one of {', '.join(POOLINGS)}, got {self.pooling!r}")
+
+    @property
+    def input_persons(self) -> int:
+        """Persons the graph network sees at once: all (concat), else one."""
+        return self.persons if self.pooling == "concat" else 1
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -172,6 +191,31 @@ def motion_input(x: torch.Tensor) -> torch.Tensor:
     return h.permute(0, 2, 3, 1, 4).reshape(n, t, v, p * 2 * c)
 
 
+class PersonPooling(nn.Module):
+    """Per-person features ``(N, P, F)`` → ``(N, F)``, invariant to the order of persons.
+
+    ``"avg"``: the mean over persons; ``"max"``: the channel-wise maximum; ``"attention"``:
+    one single-head self-attention layer over the P feature vectors (no positional
+    information, so it is permutation-equivariant), ``h + softmax(q kᵀ / √F) v`` with
+    (spectral-normed) linear q, k, v, then the mean.
+    """
+
+    def __init__(self, kind: Pooling, features: int, sn: bool) -> None:
+        super().__init__()
+        self.kind = kind
+        if kind == "attention":
+            self.q, self.k, self.v = (_maybe_sn(nn.Linear(features, features), sn) for _ in "qkv")
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        if self.kind == "max":
+            return h.amax(dim=1)
+        if self.kind == "attention":
+            q, k, v = self.q(h), self.k(h), self.v(h)  # each (N, P, F)
+            weights = torch.softmax(q @ k.transpose(1, 2) / h.shape[-1] ** 0.5, dim=-1)
+            h = h + weights @ v  # written out: the gradient penalty differentiates it twice
+        return h.mean(dim=1)
+
+
 class GraphDiscriminator(nn.Module):
     """``forward(x, labels) -> (N,)`` scores; ``x`` is ``(N, persons, T, vertices, channels)``."""
 
@@ -188,7 +232,7 @@ class GraphDiscriminator(nn.Module):
         part_mid = hop_partitions(fine.adjacency)
         part_coarse = hop_partitions(mid.adjacency)
         w = cfg.widths
-        n_in = 2 * cfg.persons * cfg.channels
+        n_in = 2 * cfg.input_persons * cfg.channels
         self.layers = nn.ModuleList(
             [
                 GraphTemporalConv(n_in, w[0], part_fine, 5, 1, sn, fn),
@@ -202,11 +246,23 @@ class GraphDiscriminator(nn.Module):
         # columns (vertex, channel, tap)
         self.final = _maybe_sn(_Weight(w[4], self.coarse_vertices * w[3] * 4), sn)
         self.final_bias = nn.Parameter(torch.zeros(w[4]))
+        if cfg.pooling != "concat":
+            self.pooling = PersonPooling(cfg.pooling, w[4], sn)
         self.score = _maybe_sn(nn.Linear(w[4], 1), sn)
         self.class_embedding = _maybe_sn(nn.Embedding(cfg.num_classes, w[4]), sn)
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
-        """``(N, P, T, V, C)`` → time-pooled ``(N, widths[-1])`` features."""
+        """``(N, P, T, V, C)`` → time-pooled ``(N, widths[-1])`` features: of all persons
+        concatenated, or pooled over each person's own (``pooling``)."""
+        if self.cfg.pooling == "concat":
+            return self.graph_features(x)
+        n, p = x.shape[:2]
+        h = self.graph_features(x.reshape(n * p, 1, *x.shape[2:]))  # (N·P, F)
+        return self.pooling(h.view(n, p, -1))
+
+    def graph_features(self, x: torch.Tensor) -> torch.Tensor:
+        """The graph network: ``(N, P', T, V, C)`` → ``(N, widths[-1])``, the ``P'`` persons
+        concatenated on channels."""
         h = motion_input(x).permute(0, 2, 3, 1)  # (N, V, C', T)
         for layer in self.layers:
             h = layer(h)

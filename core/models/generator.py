@@ -5,13 +5,17 @@ A latent sequence ``z (N, T, C0)`` is embedded per step, a class token is prepen
 ``T + 1`` tokens are shared across persons and offset by positional encodings, then ``depth``
 rounds of [I-Former over persons at each step] + [T-Former over steps of each person] mix them.
 The class token is dropped and a per-token head emits each person's pose at each step.
-Faster computations of the same map, chosen by name: `core.models.kernels`.
+
+The ablations of the paper are config fields: ``positional_encoding`` (Table 3 (3), Table 4
+(8), (9)), ``interaction`` (Table 5 (2)), ``shared_latent`` (Table 5 (1)) and ``tokens``
+(Table 3 (2): graph tokens from `core.models.graph_tokens` in place of the vector embedding
+and head). Faster computations of the same map, chosen by name: `core.models.kernels`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Literal
 
 import torch
@@ -19,9 +23,14 @@ import torch.nn.functional as F
 from torch import nn
 from torch.nn.utils.parametrizations import spectral_norm
 
+from core.models.graph_layers import default_edges
+from core.models.graph_tokens import GraphTokenEmbedding, GraphTokenHead
+
 PositionalEncoding = Literal["factored", "independent", "sinusoidal"]
 Interaction = Literal["iformer", "concat"]
 OutputKind = Literal["limbs", "rot6d"]
+Tokens = Literal["vector", "graphconv"]
+TOKENS: tuple[Tokens, ...] = ("vector", "graphconv")
 
 
 @dataclass
@@ -30,6 +39,13 @@ class GeneratorConfig:
 
     ``vertices`` × ``channels`` is one person's pose per frame: 25 × 3 for NTU limb vectors
     (vertex 0 = root translation), 25 × 6 for SMPL 6D (vertex 24 = translation).
+
+    ``tokens``: ``"vector"`` (the paper's model) embeds each latent step and decodes each
+    token with a linear layer; ``"graphconv"`` (Table 3 (2)) makes each token a graph over
+    ``edges`` (the representation's vertex graph; empty: the built-in one of 25 vertices)
+    by graph upsampling and decodes it by a graph convolution. ``edges`` is used by
+    ``"graphconv"`` only. ``shared_latent`` off with ``interaction="concat"`` is refused: the
+    concatenated persons have one token stream, so one latent.
     """
 
     num_classes: int
@@ -47,6 +63,8 @@ class GeneratorConfig:
     shared_latent: bool = True
     output: OutputKind = "limbs"
     use_spectral_norm: bool = True
+    tokens: Tokens = "vector"
+    edges: list[tuple[int, int]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if self.width == 0:
@@ -59,6 +77,36 @@ class GeneratorConfig:
             raise ValueError(f"unknown interaction {self.interaction!r}")
         if self.output not in ("limbs", "rot6d"):
             raise ValueError(f"unknown output {self.output!r}")
+        if not self.shared_latent and self.interaction == "concat":
+            raise ValueError(
+                "shared_latent=False contradicts interaction='concat': concatenated persons "
+                "share one token stream, hence one latent"
+            )
+        if self.tokens not in TOKENS:
+            raise ValueError(f"unknown tokens {self.tokens!r}; expected one of {TOKENS}")
+        self.edges = [tuple(int(v) for v in e) for e in self.edges]
+        if self.tokens == "graphconv":
+            self._check_graph_tokens()
+
+    def _check_graph_tokens(self) -> None:
+        if self.vertices < 2:
+            raise ValueError(
+                f"tokens='graphconv' needs a skeleton graph with a coarsening pyramid, got "
+                f"{self.vertices} vertex"
+            )
+        if not self.edges:
+            self.edges = default_edges(self.vertices, self.output, "GeneratorConfig")
+        for e in self.edges:
+            if len(e) != 2 or not all(0 <= v < self.vertices for v in e):
+                raise ValueError(
+                    f"GeneratorConfig.edges: {e} is not a pair of vertices in "
+                    f"0..{self.vertices - 1}"
+                )
+        if self.width % self.vertices:
+            raise ValueError(
+                f"tokens='graphconv' needs a width divisible by the {self.vertices} vertices "
+                f"(a token is vertices × channels), got width {self.width}"
+            )
 
     @property
     def tokens_per_step(self) -> int:
@@ -66,7 +114,9 @@ class GeneratorConfig:
         return 1 if self.interaction == "concat" else self.persons
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        d["edges"] = [list(e) for e in self.edges]
+        return d
 
 
 def _linear(cfg: GeneratorConfig, n_in: int, n_out: int) -> nn.Module:
@@ -183,7 +233,13 @@ class ActFormerGenerator(nn.Module):
     def __init__(self, cfg: GeneratorConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        self.embed = _linear(cfg, cfg.latent_channels, cfg.width)
+        sn, out_persons = cfg.use_spectral_norm, cfg.persons if cfg.interaction == "concat" else 1
+        if cfg.tokens == "graphconv":  # Table 3 (2): tokens are skeleton graphs
+            self.embed = GraphTokenEmbedding(
+                cfg.latent_channels, cfg.width, cfg.vertices, cfg.edges, sn
+            )
+        else:
+            self.embed = _linear(cfg, cfg.latent_channels, cfg.width)
         self.class_token = nn.Embedding(cfg.num_classes, cfg.width)
         nn.init.orthogonal_(self.class_token.weight)
         self.positions = PositionalEncodings(cfg)
@@ -193,13 +249,16 @@ class ActFormerGenerator(nn.Module):
         )
         self.tformers = nn.ModuleList([TransformerBlock(cfg) for _ in range(cfg.depth)])
         self.norm = _layer_norm(cfg.width)
-        out_persons = cfg.persons if cfg.interaction == "concat" else 1
-        self.head = _linear(cfg, cfg.width, out_persons * cfg.vertices * cfg.channels)
+        if cfg.tokens == "graphconv":
+            outputs = out_persons * cfg.channels
+            self.head = GraphTokenHead(cfg.width, cfg.vertices, cfg.edges, outputs, sn)
+        else:
+            self.head = _linear(cfg, cfg.width, out_persons * cfg.vertices * cfg.channels)
 
     def forward(self, z: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
         cfg = self.cfg
         n, p = labels.shape[0], cfg.tokens_per_step
-        tokens = self.embed(z)  # (N, T, W) or (N, P, T, W)
+        tokens = self._embed(z)  # (N, T, W) or (N, P, T, W)
         if tokens.dim() == 3:
             tokens = tokens[:, None].expand(-1, p, -1, -1)
         cls = self.class_token(labels)[:, None, None, :].expand(-1, p, 1, -1)
@@ -210,9 +269,28 @@ class ActFormerGenerator(nn.Module):
                 x = x.transpose(1, 2).reshape(n * steps, p, width)
                 x = self.iformers[i](x).view(n, steps, p, width).transpose(1, 2)
             x = self.tformers[i](x.reshape(n * p, steps, width)).view(n, p, steps, width)
-        x = self.head(self.norm(x[:, :, 1:]))  # drop the class token
-        x = x.view(n, cfg.persons, steps - 1, cfg.vertices, cfg.channels)
-        return self._shape_output(x)
+        x = self._head(self.norm(x[:, :, 1:]))  # drop the class token: (N, P', T, V, P/P'·C)
+        if p != cfg.persons:  # concatenated persons: each step's token holds all of them
+            x = x.view(n, steps - 1, cfg.vertices, cfg.persons, cfg.channels)
+            x = x.permute(0, 3, 1, 2, 4)
+        return self._shape_output(x.reshape(n, cfg.persons, steps - 1, cfg.vertices, cfg.channels))
+
+    def _embed(self, z: torch.Tensor) -> torch.Tensor:
+        """``(N, [P,] T, C0)`` → ``(N, [P,] T, W)`` tokens."""
+        if self.cfg.tokens == "vector":
+            return self.embed(z)
+        return self.embed(z.reshape(-1, *z.shape[-2:])).view(*z.shape[:-1], self.cfg.width)
+
+    def _head(self, x: torch.Tensor) -> torch.Tensor:
+        """``(N, P', T, W)`` tokens → ``(N, P', T, V, P/P'·C)`` raw poses, persons of a token
+        vertex-major then person, channel."""
+        n, p, t, _ = x.shape
+        cfg = self.cfg
+        out = cfg.channels * (cfg.persons // p)
+        if cfg.tokens == "vector":
+            y = self.head(x).view(n, p, t, cfg.persons // p, cfg.vertices, cfg.channels)
+            return y.transpose(3, 4).reshape(n, p, t, cfg.vertices, out)
+        return self.head(x.reshape(n * p, t, -1)).view(n, p, t, cfg.vertices, out)
 
     def _shape_output(self, x: torch.Tensor) -> torch.Tensor:
         return shape_motion_output(x, self.cfg.output)

@@ -120,7 +120,9 @@ class ModelKind:
             sizes["output"] = dataset.representation
         else:
             sizes["representation"] = dataset.representation
-        if self.config_class is CSGNConfig:
+        # CSGN's graph, and the graph of ActFormer's graph tokens (the ablation's only)
+        graph = self.config_class is CSGNConfig or hyper.get("tokens") == "graphconv"
+        if graph:
             edges = dataset.metadata.get("graph_edges", dataset.skeleton.bones)
             sizes["edges"] = [tuple(int(v) for v in e) for e in edges]
         return self.config_class(**sizes, **hyper)
@@ -227,6 +229,7 @@ KINDS: dict[str, ModelKind] = {
             "positional_encoding",
             "interaction",
             "shared_latent",
+            "tokens",
         ),
         training=dict(lr=2e-4, betas=(0.0, 0.999), batch_size=64, d_steps=4),
         builder=lambda cfg, body: ActFormerGenerator(cfg),

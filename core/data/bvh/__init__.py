@@ -33,6 +33,10 @@ Conventions and policies
   raise `BVHError` with the line number.
 * End Sites are parsed as extra nodes named ``<parent>_End``; `load_bvh` drops them unless
   ``keep_end_sites=True``.
+* Helper joints of the project's exact export (`core.export.bvh`): a joint named
+  ``<parent>_to_<child>`` with a zero offset, no position channels and that one child joint
+  is dropped (its child hangs from the parent), so the project's own files load back on the
+  motion's skeleton.
 * Static root: with ``drop_static_root=True`` (default), where the root leads through a
   chain of single-child nodes to a joint with several child joints (a pelvis), the top of
   that chain whose rotation channels never change over a clip of two or more frames is

@@ -4,11 +4,12 @@ or a CSV index (CMU); `make_labeler` turns a ``labels`` argument into one of the
 from __future__ import annotations
 
 import csv
-import json
 import os
 import re
 from collections.abc import Callable
 from pathlib import Path
+
+from core import schema
 
 BANDAI_PATTERN = r"dataset-\d+_(?P<action>.+?)_(?P<style>[^_]+)_\d+\.bvh"
 _DATASET_PREFIX = re.compile(r"^dataset-\d+_")
@@ -47,10 +48,7 @@ def label_from_sidecar(path: str | os.PathLike, key: str = "content") -> str | N
     json_path = Path(path).with_suffix(".json")
     if not json_path.is_file():
         return None
-    try:
-        data = json.loads(json_path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{json_path}: not a readable JSON label file ({exc})") from None
+    data = schema.read_json_file(json_path, ValueError, what="JSON label file")
     if not isinstance(data, dict) or key not in data:
         raise ValueError(f"{json_path}: expected a JSON object with the key {key!r}")
     value = data[key]
@@ -101,6 +99,8 @@ def labels_from_csv(
                 table[(row[key_column] or "").strip()] = label
     except FileNotFoundError:
         raise ValueError(f"{csv_path}: CSV label index not found") from None
+    except (csv.Error, UnicodeDecodeError, OSError) as exc:
+        raise ValueError(f"{csv_path}: unreadable CSV label index ({exc})") from None
     return table
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from core.data.bvh.kinematics import bvh_positions, figure_height, infer_unit_scale, to_y_up
 from core.data.bvh.labels import make_labeler
-from core.data.bvh.parser import BVHData, BVHError, read_bvh
+from core.data.bvh.parser import MAX_NODE_FRAMES, BVHData, BVHError, read_bvh
 from core.geometry import resample_positions
 from core.motion import Motion
 from core.skeleton import BUILTIN_SKELETONS, Skeleton
@@ -38,9 +38,13 @@ def _kept_nodes(bvh: BVHData, keep_end_sites: bool, drop_static_root: bool) -> l
     root = 0
     dropped: set[int] = set()
     if drop_static_root and bvh.num_frames >= 2:
+        children: list[list[int]] = [[] for _ in bvh.names]
+        for j, p in enumerate(bvh.parents):
+            if p >= 0:
+                children[p].append(j)
         chain, node = [], 0
         while True:  # the single-child chain down to the first joint with several children
-            kids = bvh.children(node)
+            kids = children[node]
             joints = [c for c in kids if not bvh.is_end_site[c]]
             if len(joints) != 1 or len(kids) != 1:
                 break
@@ -53,7 +57,7 @@ def _kept_nodes(bvh: BVHData, keep_end_sites: bool, drop_static_root: bool) -> l
                 if values.size and not np.all(values == values[:1]):
                     break
                 dropped.add(j)
-                root = bvh.children(j)[0]
+                root = children[j][0]
     under = [False] * len(bvh.names)  # depth-first order: a parent precedes its children
     for j, p in enumerate(bvh.parents):
         under[j] = j == root or (p >= 0 and under[p])
@@ -62,10 +66,42 @@ def _kept_nodes(bvh: BVHData, keep_end_sites: bool, drop_static_root: bool) -> l
     ]
 
 
+def _export_helper_nodes(bvh: BVHData) -> set[int]:
+    """The helper joints of the project's exact BVH export (`core.export.bvh`): a joint
+    named ``<parent>_to_<child>`` with a zero offset, no position channels and that one
+    child joint. It sits on its parent; dropping it loses no position."""
+    children: list[list[int]] = [[] for _ in bvh.names]
+    for j, p in enumerate(bvh.parents):
+        if p >= 0:
+            children[p].append(j)
+    helpers = set()
+    for j, p in enumerate(bvh.parents):
+        kids = children[j]
+        if (
+            p >= 0
+            and len(kids) == 1
+            and not bvh.is_end_site[kids[0]]
+            and bvh.names[j] == f"{bvh.names[p]}_to_{bvh.names[kids[0]]}"
+            and not np.any(bvh.offsets[j])
+            and not any(c.endswith("position") for c in bvh.channels[j])
+        ):
+            helpers.add(j)
+    return helpers
+
+
 def _skeleton_for(name: str, bvh: BVHData, kept: list[int]) -> tuple[Skeleton, list[int]]:
-    """The skeleton of the kept nodes, and the node index for each of its joints."""
+    """The skeleton of the kept nodes, and the node index for each of its joints (a joint's
+    parent is its nearest kept ancestor)."""
     names = [bvh.names[j] for j in kept]
-    parent_names = [None if i == 0 else bvh.names[bvh.parents[j]] for i, j in enumerate(kept)]
+    kept_set = set(kept)
+
+    def kept_parent(j: int) -> int:
+        p = bvh.parents[j]
+        while p not in kept_set:
+            p = bvh.parents[p]
+        return p
+
+    parent_names = [None if i == 0 else bvh.names[kept_parent(j)] for i, j in enumerate(kept)]
     pairs = dict(zip(names, parent_names, strict=True))
     for builtin in BUILTIN_SKELETONS.values():
         if set(builtin.joint_names) != set(names):
@@ -97,7 +133,8 @@ def _load_one(path, up_axis: str, keep_end_sites: bool, drop_static_root: bool) 
     bvh = read_bvh(path)
     if bvh.num_frames == 0:
         raise BVHError(f"{bvh.source}: expected at least one frame of motion, found 'Frames: 0'")
-    kept = _kept_nodes(bvh, keep_end_sites, drop_static_root)
+    helpers = _export_helper_nodes(bvh)
+    kept = [j for j in _kept_nodes(bvh, keep_end_sites, drop_static_root) if j not in helpers]
     skeleton, nodes = _skeleton_for(Path(path).stem, bvh, kept)
     everything = to_y_up(bvh_positions(bvh), up_axis)
     if not np.isfinite(everything).all():
@@ -105,7 +142,8 @@ def _load_one(path, up_axis: str, keep_end_sites: bool, drop_static_root: bool) 
                        "large)")  # fmt: skip
     height = figure_height(everything[:, _kept_nodes(bvh, True, drop_static_root)])
     positions = everything[:, nodes]
-    roots = [j for j in range(len(bvh.names)) if j not in kept and not bvh.is_end_site[j]]
+    kept_set = set(kept) | helpers
+    roots = [j for j in range(len(bvh.names)) if j not in kept_set and not bvh.is_end_site[j]]
     return _Loaded(skeleton, positions, height, bvh.fps, [bvh.names[j] for j in roots])
 
 
@@ -185,6 +223,12 @@ def load_bvh_take(
         heights = [x.height for x in loaded]
         unit_scale = infer_unit_scale(float(np.mean(heights)), str(paths[0]))
     target_fps = first.fps if fps is None else float(fps)
+    for path, x in zip(paths, loaded, strict=True):  # resampled size, before allocating it
+        frames = math.floor((x.positions.shape[0] - 1) * target_fps / x.fps) + 1
+        if frames * x.positions.shape[1] > MAX_NODE_FRAMES:
+            raise BVHError(f"{path}: resampled to {target_fps:g} fps it would hold {frames} "
+                           f"frames of {x.positions.shape[1]} joints, more than "
+                           f"{MAX_NODE_FRAMES} in all")  # fmt: skip
     persons = [resample_positions(x.positions, x.fps, target_fps) for x in loaded]
     frames = min(p.shape[0] for p in persons)
     with np.errstate(all="ignore"):

@@ -19,6 +19,13 @@ class BVHError(ValueError):
     """A BVH file is unreadable or does not follow the BVH layout."""
 
 
+# Bounds checked before anything is allocated: the frame time (1e-4 s: 10,000 fps; an hour),
+# and frames × nodes, which sizes the forward kinematics (about 200 bytes per node and frame
+# at the peak: 2^22 is under 1 GiB; a longer take must be split).
+MIN_FRAME_TIME = 1e-4
+MAX_FRAME_TIME = 3600.0
+MAX_NODE_FRAMES = 1 << 22
+
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_LOOKUP = {c.lower(): c for c in CHANNEL_NAMES}
 
@@ -190,7 +197,9 @@ def parse_bvh_text(text: str, source: str = "<string>") -> BVHData:
     for ch in channels:
         starts.append(total)
         total += len(ch)
-    frames, frame_time, data = _parse_motion(source, text, match.end(), motion_line, total)
+    frames, frame_time, data = _parse_motion(
+        source, text, match.end(), motion_line, total, len(names)
+    )
     return BVHData(
         source=source,
         names=names,
@@ -330,7 +339,7 @@ _FRAME_TIME_RE = re.compile(
 )
 
 
-def _parse_motion(source: str, text: str, pos: int, line: int, channels: int):
+def _parse_motion(source: str, text: str, pos: int, line: int, channels: int, nodes: int):
     """Parse from just after the MOTION keyword: Frames, Frame Time, then the data."""
 
     def next_line(p: int, n: int) -> tuple[str, int, int]:
@@ -371,11 +380,17 @@ def _parse_motion(source: str, text: str, pos: int, line: int, channels: int):
 
     frames, n, p = header_value(p, line + 1, _FRAMES_RE, "Frames:", "count", int, lambda v: v >= 0,
                                 "a frame count (integer ≥ 0)")  # fmt: skip
+    frames_line = n
     frame_time, n, p = header_value(p, n + 1, _FRAME_TIME_RE, "Frame Time:", "seconds", float,
-                                    lambda v: math.isfinite(v) and v > 0,
-                                    "a positive frame time in seconds")  # fmt: skip
+                                    lambda v: math.isfinite(v) and
+                                    MIN_FRAME_TIME <= v <= MAX_FRAME_TIME,
+                                    f"a positive frame time in seconds ({MIN_FRAME_TIME:g} "
+                                    f"to {MAX_FRAME_TIME:g})")  # fmt: skip
     data_line = n + 1
     data = text[p:] if p <= len(text) else ""
+    if frames * max(nodes, 1) > MAX_NODE_FRAMES:
+        raise BVHError(f"{source}: line {frames_line}: expected at most {MAX_NODE_FRAMES} frames × "
+                       f"nodes, found {frames} frames of {nodes} nodes (split the take)")  # fmt: skip
     return frames, frame_time, _parse_data(source, data, data_line, frames, channels)
 
 

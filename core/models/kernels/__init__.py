@@ -9,6 +9,11 @@ compares values and gradients) with the kernels of `generator_kernels` and
 model's own and override ``forward`` only, so parameters, buffers, spectral-norm
 parametrisations, optimiser state and ``state_dict`` keys stay exactly as they are. Choose
 the kernels before compiling or wrapping a model.
+
+The ablations run on both sets: the graph tokens of ``GeneratorConfig.tokens="graphconv"``
+(`core.models.graph_tokens`) have no fast version and keep their standard operations around
+the fast Transformer blocks; the pooled discriminators (``DiscriminatorConfig.pooling``) run
+the fast graph network on each person and pool as the reference does.
 """
 
 from __future__ import annotations

@@ -7,7 +7,9 @@
   matrix's non-zeros with bias and activation fused (`GatheredMixing`, no second
   derivative);
 - `FastGraphDiscriminator`: layers 1–3 ``"conv"``, layer 4 and the final one ``"matmul"``,
-  the layout copies compiled, the final layer's spectral norm applied to its output.
+  the layout copies compiled, the final layer's spectral norm applied to its output. It
+  replaces the graph network only (`GraphDiscriminator.graph_features`), so the pooled
+  discriminators of Table 4 run it on each person and pool as the reference does.
 Why each is faster: ``docs/performance.md``.
 """
 
@@ -252,7 +254,7 @@ class FastGraphDiscriminator(GraphDiscriminator):
             return _compiled(_contiguous_matmul_layout)(h)
         return to_matmul_layout(h)
 
-    def features(self, x: torch.Tensor) -> torch.Tensor:
+    def graph_features(self, x: torch.Tensor) -> torch.Tensor:
         n = x.shape[0]
         h = self._motion_input(x)  # (N, T, V, C')
         matmul_layout = False  # the "conv" layers come first, then the "matmul" ones

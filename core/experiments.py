@@ -1,0 +1,636 @@
+"""Experiment tables: one of the paper's tables as a small TOML file, and its results.
+
+A table file names the data (``--data``, ``--persons``), the iteration budget, the seeds,
+the evaluation settings, and the rows (a name, a ``--model`` and extra ``train`` flags,
+and the paper's numbers for that row). This module reads and checks such a file
+(`load_table`), builds each (row, seed) run's ``main.py train`` and ``main.py evaluate``
+command lines and hashes, reads what a run folder holds (`run_state`), aggregates the
+evaluation reports over seeds (`aggregate`: mean, sample standard deviation, n) and renders
+the table as Markdown (`table_markdown`). It starts no processes: `cli/experiment.py`
+schedules them.
+
+Run folders: ``RUNS/<table>/<row>/seed<k>/`` with the train command's files, plus
+``experiment.json`` (which row and seed, the training hash), ``experiment.lock`` while a
+runner works on it, and ``evaluation.json`` (the evaluate report, stamped with the row's
+hash under ``"experiment"``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import re
+import shlex
+import tomllib
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from core.atomic import write_text_atomic
+
+EXPERIMENT_FILE = "experiment.json"
+LOCK_FILE = "experiment.lock"
+EVALUATION_FILE = "evaluation.json"
+PARTIAL_EVALUATION_FILE = "evaluation.partial.json"
+MODEL_DESCRIPTION = "model.json"
+TRAINING_STATE = "training_state.safetensors"  # the name core.training writes
+
+# Options of ``train`` that the runner sets itself; a table's flags may not give them.
+RUNNER_OPTIONS = (
+    "--data", "--persons", "--model", "--out", "--resume", "--iterations", "--seed", "--threads",
+)  # fmt: skip
+REAL_SPLITS = ("test", "train")
+NAME_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*")
+# the paper's columns a row may quote, in the order the tables print them
+PAPER_COLUMNS = {
+    "accuracy": "paper Acc. (%)",
+    "fid_m": "paper FID_m",
+    "fid_w": "paper FID_w",
+    "fid_a_m": "paper FID^a_m",
+    "fid_a_w": "paper FID^a_w",
+    "fid_a": "paper FID^a",
+}
+
+
+class ExperimentConfigError(ValueError):
+    """A table file that cannot be used: the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One column of our results: ``key`` in the table JSON, read from an evaluation
+    report's ``generated`` / ``real`` section by ``read``."""
+
+    key: str
+    label: str
+    digits: int
+    read: Callable[[dict], float | None]
+
+
+METRICS = (
+    Metric("accuracy", "Accuracy (%) ↑", 2, lambda m: 100.0 * m["accuracy"]),
+    Metric("fid_w", "FID_w ↓", 3, lambda m: m["fid_w"]),
+    Metric("fid_m", "FID_m ↓", 3, lambda m: m["fid_m"]),
+    Metric("fid_a", "FID^a ↓", 3, lambda m: m.get("fid_a")),
+    Metric("diversity", "Diversity →", 3, lambda m: m["diversity"]["mean"]),
+    Metric("multimodality", "Multimodality →", 3, lambda m: m["multimodality"]["mean"]),
+)
+
+
+@dataclass(frozen=True)
+class EvaluationSettings:
+    """The ``evaluate`` flags of a table (a row may override ``recognizer``)."""
+
+    recognizer: str
+    real: str
+    per_class: int
+    single_person_recognizer: str = "auto"
+    repeats: int = 20
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Row:
+    """One line of a table: ``model`` with ``flags`` (extra ``train`` arguments)."""
+
+    name: str
+    label: str
+    model: str
+    flags: tuple[str, ...] = ()
+    persons: int | None = None  # None: the table's
+    recognizer: str | None = None  # None: the table's
+    paper: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class TableConfig:
+    """A parsed table file. ``name`` is the file's stem; it names the runs' folder."""
+
+    path: Path
+    name: str
+    title: str
+    data: str
+    persons: int
+    iterations: int
+    seeds: tuple[int, ...]
+    flags: tuple[str, ...]
+    evaluation: EvaluationSettings
+    rows: tuple[Row, ...]
+    paper_source: str = ""
+    budget_note: str = ""
+
+    def row(self, name: str) -> Row:
+        for row in self.rows:
+            if row.name == name:
+                return row
+        raise KeyError(name)
+
+    def persons_of(self, row: Row) -> int:
+        return self.persons if row.persons is None else row.persons
+
+    def recognizer_of(self, row: Row) -> str:
+        return self.evaluation.recognizer if row.recognizer is None else row.recognizer
+
+    # --- command lines and hashes ------------------------------------------------------
+
+    def train_flags(self, row: Row) -> tuple[str, ...]:
+        """The table's flags, then the row's."""
+        return (*self.flags, *row.flags)
+
+    def train_argv(
+        self, row: Row, seed: int, out: str | os.PathLike, threads: int | None = None,
+        resume: bool = False,
+    ) -> list[str]:  # fmt: skip
+        """``main.py`` arguments that train (``resume``: continue) one (row, seed) run."""
+        argv = ["train", "--data", self.data, "--persons", str(self.persons_of(row)),
+                "--model", row.model, *self.train_flags(row),
+                "--iterations", str(self.iterations), "--seed", str(seed), "--out", str(out)]  # fmt: skip
+        if threads:
+            argv += ["--threads", str(threads)]
+        if resume:
+            argv.append("--resume")
+        return argv
+
+    def evaluate_argv(
+        self, row: Row, run: str | os.PathLike, out: str | os.PathLike, threads: int | None = None
+    ) -> list[str]:
+        """``main.py`` arguments that evaluate a finished run's model into ``out``."""
+        e = self.evaluation
+        argv = ["evaluate", "--checkpoint", str(Path(run) / "model.safetensors"),
+                "--recognizer", self.recognizer_of(row),
+                "--single-person-recognizer", e.single_person_recognizer,
+                "--data", self.data, "--real", e.real, "--persons", str(self.persons_of(row)),
+                "--per-class", str(e.per_class), "--repeats", str(e.repeats),
+                "--seed", str(e.seed), "--no-progress", "--out", str(out)]  # fmt: skip
+        if threads:
+            argv += ["--threads", str(threads)]
+        return argv
+
+    def train_hash(self, row: Row, seed: int) -> str:
+        """What a run folder's training depends on, the budget aside (raising the budget
+        continues a run; changing anything here makes it another run)."""
+        return _digest(
+            {
+                "data": self.data,
+                "persons": self.persons_of(row),
+                "model": row.model,
+                "flags": list(self.train_flags(row)),
+                "seed": seed,
+            }
+        )
+
+    def row_hash(self, row: Row) -> str:
+        """What a row's evaluation reports depend on: training (for every seed), budget and
+        evaluation settings. A report stamped with another hash is out of date."""
+        e = self.evaluation
+        return _digest(
+            {
+                "train": [self.train_hash(row, seed) for seed in self.seeds],
+                "iterations": self.iterations,
+                "recognizer": self.recognizer_of(row),
+                "single_person_recognizer": e.single_person_recognizer,
+                "real": e.real,
+                "per_class": e.per_class,
+                "repeats": e.repeats,
+                "evaluation_seed": e.seed,
+                "data": self.data,
+                "persons": self.persons_of(row),
+            }
+        )
+
+    def command(self, runs: str | os.PathLike | None = None) -> str:
+        """The runner command for this table (for the docs)."""
+        extra = f" --runs {runs}" if runs else ""
+        return f"python main.py experiment run {self.path.as_posix()}{extra}"
+
+
+def _digest(value: dict) -> str:
+    text = json.dumps(value, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+# --- reading a table file -------------------------------------------------------------
+
+
+class _Fields:
+    """Typed reads from one TOML table, errors naming the file and the dotted field."""
+
+    def __init__(self, path: Path, where: str, table: object) -> None:
+        self.path, self.where = path, where
+        if not isinstance(table, dict):
+            self.fail("", f"expected a table, got {_type_name(table)}")
+        self.table: dict = table  # type: ignore[assignment]
+
+    def name(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def fail(self, key: str, message: str):
+        where = self.name(key) if key else self.where
+        raise ExperimentConfigError(f"{self.path}: {where}: {message}")
+
+    def check_keys(self, allowed: tuple[str, ...]) -> None:
+        for key in self.table:
+            if key not in allowed:
+                self.fail(key, f"unknown field; expected one of {', '.join(allowed)}")
+
+    def get(self, key: str, kind: type | tuple[type, ...], default=..., what: str = ""):
+        if key not in self.table:
+            if default is ...:
+                self.fail(key, f"missing field ({what or _kind_name(kind)})")
+            return default
+        value = self.table[key]
+        if isinstance(value, bool) and bool not in (kind if isinstance(kind, tuple) else (kind,)):
+            self.fail(key, f"expected {what or _kind_name(kind)}, got a boolean")
+        if not isinstance(value, kind):
+            self.fail(key, f"expected {what or _kind_name(kind)}, got {_type_name(value)}")
+        return value
+
+    def integer(self, key: str, minimum: int, default=...) -> int:
+        value = self.get(key, int, default, f"an integer ≥ {minimum}")
+        if value < minimum:
+            self.fail(key, f"expected an integer ≥ {minimum}, got {value}")
+        return value
+
+    def text(self, key: str, default=..., choices: tuple[str, ...] | None = None) -> str:
+        value = self.get(key, str, default, "a string")
+        if choices is not None and value not in choices:
+            self.fail(key, f"expected one of {', '.join(choices)}, got {value!r}")
+        if choices is None and default is ... and not value.strip():
+            self.fail(key, "expected a non-empty string")
+        return value
+
+    def flags(self, key: str) -> tuple[str, ...]:
+        value = self.get(key, str, "", "a string of command-line flags")
+        try:
+            tokens = tuple(shlex.split(value))
+        except ValueError as exc:
+            self.fail(key, f"cannot split {value!r} into flags ({exc})")
+        for token in tokens:
+            option = token.split("=", 1)[0]
+            if option in RUNNER_OPTIONS:
+                self.fail(key, f"{option} is set by the runner, not by a table's flags")
+        return tokens
+
+
+def _kind_name(kind) -> str:
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    names = {int: "an integer", float: "a number", str: "a string", list: "a list", dict: "a table"}
+    return " or ".join(names.get(k, k.__name__) for k in kinds)
+
+
+def _type_name(value: object) -> str:
+    names = {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+             list: "a list", dict: "a table"}  # fmt: skip
+    return names.get(type(value), type(value).__name__)
+
+
+# check_train(argv, expected): ``expected`` holds the values the runner gives its own
+# options (data, persons, model, iterations, seed, out), which the flags may not change.
+TrainCheck = Callable[[list[str], dict], None]
+
+
+def load_table(path: str | os.PathLike, check_train: TrainCheck | None = None) -> TableConfig:
+    """Read and check a table file. ``check_train(argv, expected)`` (from the front-end)
+    is given each row's ``train`` arguments and raises ``ValueError`` for arguments the
+    train command would refuse (an unknown model, a flag that model does not take); its
+    message is reported against the row."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ExperimentConfigError(f"{path}: cannot read the table file ({exc})") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ExperimentConfigError(f"{path}: not valid TOML ({exc})") from None
+    top = _Fields(path, "", raw)
+    top.check_keys(("title", "paper_source", "data", "training", "evaluation", "rows"))
+    data = _Fields(path, "data", top.get("data", dict, what="a table [data]"))
+    data.check_keys(("data", "persons"))
+    training = _Fields(path, "training", top.get("training", dict, what="a table [training]"))
+    training.check_keys(("iterations", "seeds", "flags", "budget_note"))
+    seeds = training.get("seeds", list, what="a list of at least 2 integer seeds")
+    if len(seeds) < 2 or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds):
+        training.fail("seeds", f"expected a list of at least 2 integer seeds, got {seeds!r}")
+    if len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        training.fail("seeds", f"expected distinct seeds ≥ 0, got {seeds!r}")
+    evaluation = _Fields(
+        path, "evaluation", top.get("evaluation", dict, what="a table [evaluation]")
+    )
+    evaluation.check_keys(
+        ("recognizer", "single_person_recognizer", "real", "per_class", "repeats", "seed")
+    )
+    settings = EvaluationSettings(
+        recognizer=evaluation.text("recognizer"),
+        real=evaluation.text("real", choices=REAL_SPLITS),
+        per_class=evaluation.integer("per_class", 2),
+        single_person_recognizer=evaluation.text("single_person_recognizer", "auto"),
+        repeats=evaluation.integer("repeats", 1, 20),
+        seed=evaluation.integer("seed", 0, 0),
+    )
+    raw_rows = top.get("rows", list, what="a list of [[rows]]")
+    if not raw_rows:
+        top.fail("rows", "expected at least one [[rows]] entry")
+    rows = []
+    for index, raw_row in enumerate(raw_rows):
+        rows.append(_read_row(_Fields(path, f"rows[{index}]", raw_row)))
+    names = [row.name for row in rows]
+    for index, name in enumerate(names):
+        if names.index(name) != index:
+            raise ExperimentConfigError(f"{path}: rows[{index}].name: {name!r} is used twice")
+    config = TableConfig(
+        path=path,
+        name=path.stem,
+        title=top.text("title"),
+        data=data.text("data"),
+        persons=data.integer("persons", 1),
+        iterations=training.integer("iterations", 1),
+        seeds=tuple(seeds),
+        flags=training.flags("flags"),
+        evaluation=settings,
+        rows=tuple(rows),
+        paper_source=top.text("paper_source", ""),
+        budget_note=training.text("budget_note", ""),
+    )
+    if any(row.paper for row in rows) and not config.paper_source:
+        top.fail("paper_source", "missing field (a string naming where the paper's numbers are)")
+    if check_train is not None:
+        for index, row in enumerate(rows):
+            where = f"rows[{index}] ({row.name})"
+            seed = config.seeds[0]
+            expected = {"data": config.data, "persons": config.persons_of(row),
+                        "model": row.model, "iterations": config.iterations, "seed": seed,
+                        "out": "RUN"}  # fmt: skip
+            try:
+                check_train(config.train_argv(row, seed, "RUN"), expected)
+            except ValueError as exc:
+                raise ExperimentConfigError(f"{path}: {where}: {exc}") from None
+    return config
+
+
+def _read_row(fields: _Fields) -> Row:
+    fields.check_keys(("name", "label", "model", "flags", "persons", "recognizer", "paper"))
+    name = fields.text("name")
+    if not NAME_PATTERN.fullmatch(name):
+        fields.fail("name", f"expected lower-case letters, digits, '-' or '_', got {name!r}")
+    paper = fields.get("paper", dict, {}, "a table of the paper's numbers")
+    for key, value in paper.items():
+        if key not in PAPER_COLUMNS:
+            fields.fail(
+                f"paper.{key}", f"unknown column; expected one of {', '.join(PAPER_COLUMNS)}"
+            )
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            fields.fail(f"paper.{key}", f"expected a number, got {_type_name(value)}")
+    persons = fields.get("persons", int, None, "an integer ≥ 1")
+    if persons is not None and persons < 1:
+        fields.fail("persons", f"expected an integer ≥ 1, got {persons}")
+    return Row(
+        name=name,
+        label=fields.text("label", name),
+        model=fields.text("model"),
+        flags=fields.flags("flags"),
+        persons=persons,
+        recognizer=fields.get("recognizer", str, None, "a string"),
+        paper={k: float(v) for k, v in paper.items()},
+    )
+
+
+# --- run folders ----------------------------------------------------------------------
+
+
+def run_folder(runs: str | os.PathLike, config: TableConfig, row: Row, seed: int) -> Path:
+    return Path(runs) / config.name / row.name / f"seed{seed}"
+
+
+@dataclass(frozen=True)
+class RunState:
+    """What one (row, seed) run folder holds.
+
+    ``status``: ``done`` (trained to the budget, evaluation stamped with the row's hash),
+    ``trained`` (at the budget, evaluation missing or out of date), ``partial`` (a
+    checkpoint below the budget: resume it), ``missing`` (nothing usable yet),
+    ``running`` (a live runner holds its lock) or ``conflict`` (the folder holds another
+    run: other settings, or trained past the budget; ``detail`` says which)."""
+
+    row: str
+    seed: int
+    path: Path
+    status: str
+    iteration: int | None = None
+    detail: str = ""
+
+
+def _read_json(path: Path) -> dict | None:
+    try:
+        value = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return value if isinstance(value, dict) else None
+
+
+def lock_holder(run: Path) -> int | None:
+    """The pid of the live process holding ``run``'s lock, or None (also when that is
+    this process)."""
+    try:
+        pid = int((run / LOCK_FILE).read_text(encoding="utf-8").split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+    if pid == os.getpid():
+        return None
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None
+    except PermissionError:
+        return pid
+    return pid
+
+
+def trained_iteration(run: Path) -> int | None:
+    """The iteration of the run's last checkpoint (from ``model.json``), or None."""
+    info = _read_json(run / MODEL_DESCRIPTION)
+    if info is None or not (run / TRAINING_STATE).is_file():
+        return None
+    iteration = info.get("iteration")
+    return iteration if isinstance(iteration, int) else None
+
+
+def evaluation_stamp(config: TableConfig, row: Row, seed: int) -> dict:
+    """What `stamp_evaluation` adds to a finished run's evaluation report."""
+    return {"table": config.name, "row": row.name, "seed": seed,
+            "row_hash": config.row_hash(row), "iterations": config.iterations}  # fmt: skip
+
+
+def run_state(runs: str | os.PathLike, config: TableConfig, row: Row, seed: int) -> RunState:
+    run = run_folder(runs, config, row, seed)
+    iteration = trained_iteration(run)
+
+    def state(status: str, detail: str = "") -> RunState:
+        return RunState(row.name, seed, run, status, iteration, detail)
+
+    marker = _read_json(run / EXPERIMENT_FILE)
+    if marker is None and (run / TRAINING_STATE).exists():
+        return state("conflict", f"{run} holds a run the experiment runner did not start")
+    if marker is not None and marker.get("train_hash") != config.train_hash(row, seed):
+        return state(
+            "conflict",
+            f"{run} was trained with other settings (data, persons, model, flags or seed); "
+            "remove it to train this row again",
+        )
+    if iteration is not None and iteration > config.iterations:
+        return state(
+            "conflict", f"{run} is trained to {iteration} iterations, past the budget of "
+            f"{config.iterations}"
+        )  # fmt: skip
+    if lock_holder(run) is not None:
+        return state("running")
+    if iteration == config.iterations:
+        report = _read_json(run / EVALUATION_FILE)
+        if report is not None and report.get("experiment") == evaluation_stamp(config, row, seed):
+            return state("done")
+        return state("trained")
+    if iteration is not None:
+        return state("partial")
+    return state("missing")
+
+
+def table_states(runs: str | os.PathLike, config: TableConfig) -> list[RunState]:
+    return [run_state(runs, config, row, seed) for row in config.rows for seed in config.seeds]
+
+
+def write_marker(config: TableConfig, row: Row, seed: int, run: Path) -> None:
+    """``experiment.json``: which row and seed the folder trains, and its training hash."""
+    marker = {"table": config.name, "row": row.name, "seed": seed,
+              "train_hash": config.train_hash(row, seed),
+              "train_argv": config.train_argv(row, seed, run)}  # fmt: skip
+    write_text_atomic(run / EXPERIMENT_FILE, json.dumps(marker, indent=2) + "\n")
+
+
+def stamp_evaluation(config: TableConfig, row: Row, seed: int, run: Path) -> Path:
+    """Move ``evaluation.partial.json`` to ``evaluation.json`` with the row's stamp."""
+    partial = run / PARTIAL_EVALUATION_FILE
+    report = _read_json(partial)
+    if report is None:
+        raise ValueError(f"{partial}: not a JSON evaluation report")
+    report["experiment"] = evaluation_stamp(config, row, seed)
+    write_text_atomic(run / EVALUATION_FILE, json.dumps(report, indent=2) + "\n")
+    partial.unlink()
+    return run / EVALUATION_FILE
+
+
+def finished_evaluations(
+    runs: str | os.PathLike, config: TableConfig
+) -> dict[str, dict[int, dict]]:
+    """The stamped evaluation reports of the table's finished runs: row → seed → report."""
+    found: dict[str, dict[int, dict]] = {row.name: {} for row in config.rows}
+    for state in table_states(runs, config):
+        if state.status == "done":
+            report = _read_json(state.path / EVALUATION_FILE)
+            if report is not None:
+                found[state.row][state.seed] = report
+    return found
+
+
+# --- aggregation and rendering --------------------------------------------------------
+
+
+def summarise(values: list[float]) -> dict:
+    """Mean, sample standard deviation (ddof 1; None for one value) and n."""
+    n = len(values)
+    if n == 0:
+        return {"mean": None, "std": None, "n": 0, "values": []}
+    mean = math.fsum(values) / n
+    std = math.sqrt(math.fsum((v - mean) ** 2 for v in values) / (n - 1)) if n > 1 else None
+    return {"mean": mean, "std": std, "n": n, "values": list(values)}
+
+
+def _metric_values(reports: list[dict], section: str, metric: Metric) -> list[float]:
+    values = [metric.read(report[section]) for report in reports]
+    return [float(v) for v in values if v is not None]
+
+
+def aggregate(config: TableConfig, evaluations: dict[str, dict[int, dict]]) -> dict:
+    """The table as JSON: per row, each metric's mean / std / n over the finished seeds,
+    the paper's numbers, and the real reference row (over every finished report)."""
+    every = [r for row in config.rows for _, r in sorted(evaluations.get(row.name, {}).items())]
+    metrics = [m for m in METRICS if m.key != "fid_a" or any(
+        r["generated"].get("fid_a") is not None for r in every)]  # fmt: skip
+    rows = []
+    for row in config.rows:
+        done = evaluations.get(row.name, {})
+        reports = [done[seed] for seed in sorted(done)]
+        rows.append({
+            "name": row.name,
+            "label": row.label,
+            "model": row.model,
+            "flags": list(config.train_flags(row)),
+            "persons": config.persons_of(row),
+            "row_hash": config.row_hash(row),
+            "seeds": sorted(done),
+            "metrics": {m.key: summarise(_metric_values(reports, "generated", m)) for m in metrics},
+            "paper": dict(row.paper),
+        })  # fmt: skip
+    return {
+        "table": config.name,
+        "title": config.title,
+        "config": config.path.as_posix(),
+        "data": config.data,
+        "persons": config.persons,
+        "iterations": config.iterations,
+        "seeds": list(config.seeds),
+        "evaluation": asdict(config.evaluation),
+        "paper_source": config.paper_source,
+        "metrics": [{"key": m.key, "label": m.label} for m in metrics],
+        "real": {m.key: summarise(_metric_values(every, "real", m)) for m in metrics},
+        "rows": rows,
+    }
+
+
+def _cell(summary: dict, digits: int) -> str:
+    if summary["n"] == 0:
+        return "—"
+    if summary["std"] is None:
+        return f"{summary['mean']:.{digits}f} (n = 1)"
+    return f"{summary['mean']:.{digits}f} ± {summary['std']:.{digits}f}"
+
+
+def table_markdown(table: dict) -> str:
+    """The table JSON of `aggregate` as Markdown: ours (mean ± sample std over seeds, n)
+    next to the paper's numbers."""
+    digits = {m.key: m.digits for m in METRICS}
+    metrics = table["metrics"]
+    paper_keys = [k for k in PAPER_COLUMNS if any(k in row["paper"] for row in table["rows"])]
+    header = ["row", "n", *(m["label"] for m in metrics), *(PAPER_COLUMNS[k] for k in paper_keys)]
+    lines = [
+        f"### {table['title']}",
+        "",
+        f"`{table['config']}`: data `{table['data']}`, {table['persons']} person(s), "
+        f"{table['iterations']:,} iterations per run, seeds {', '.join(map(str, table['seeds']))}; "
+        "mean ± sample standard deviation over the finished seeds (n). "
+        f"Paper's numbers: {table['paper_source'] or 'none given'}.",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|---|" + "---:|" * (len(header) - 1),
+    ]
+    real = table["real"]
+    n_real = max((s["n"] for s in real.values()), default=0)
+    cells = [_cell(real[m["key"]], digits[m["key"]]) for m in metrics]
+    lines.append(
+        "| Real (reference) | "
+        + " | ".join([str(n_real), *cells, *([""] * len(paper_keys))])
+        + " |"
+    )
+    missing = []
+    for row in table["rows"]:
+        n = len(row["seeds"])
+        if n == 0:
+            missing.append(row["label"])
+        cells = [_cell(row["metrics"][m["key"]], digits[m["key"]]) for m in metrics]
+        paper = [f"{row['paper'][k]:g}" if k in row["paper"] else "" for k in paper_keys]
+        lines.append(f"| {row['label']} | {n} | " + " | ".join([*cells, *paper]) + " |")
+    lines.append("")
+    if missing:
+        lines += [f"Not yet measured in this repository: {', '.join(missing)}.", ""]
+    return "\n".join(lines)

@@ -1,0 +1,473 @@
+"""The experiment runner: table files and their errors, aggregation over seeds, the
+Markdown table, and scheduling (finished runs never retrained, interrupted ones resumed).
+
+The scheduling tests run a stand-in for ``main.py`` (`FAKE_MAIN`) that writes the files
+``train`` and ``evaluate`` write; the slow test runs the real commands on a tiny table."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from core.experiments import (
+    EVALUATION_FILE,
+    ExperimentConfigError,
+    aggregate,
+    evaluation_stamp,
+    finished_evaluations,
+    load_table,
+    run_folder,
+    summarise,
+    table_markdown,
+    table_states,
+    write_marker,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+
+TABLE = """\
+title = "A tiny table"
+paper_source = "the paper, Table 9"
+
+[data]
+data = "synthetic"
+persons = 1
+
+[training]
+iterations = 4
+seeds = [0, 1]
+flags = "--batch-size 4 --eval-every 0"
+
+[evaluation]
+recognizer = "default"
+single_person_recognizer = "none"
+real = "test"
+per_class = 2
+repeats = 1
+
+[[rows]]
+name = "small"
+label = "Small model"
+model = "actformer"
+flags = "--positional-encoding sinusoidal"
+paper = { accuracy = 42.01, fid_w = 3.57 }
+
+[[rows]]
+name = "other"
+model = "action2motion"
+"""
+
+
+def write_table(folder: Path, text: str = TABLE, name: str = "tiny") -> Path:
+    path = folder / f"{name}.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+# --- table files ----------------------------------------------------------------------
+
+
+def test_a_table_file_is_read_with_its_defaults(tmp_path):
+    config = load_table(write_table(tmp_path))
+    assert config.name == "tiny" and config.title == "A tiny table"
+    assert (config.data, config.persons, config.iterations) == ("synthetic", 1, 4)
+    assert config.seeds == (0, 1) and config.flags == ("--batch-size", "4", "--eval-every", "0")
+    assert config.evaluation.per_class == 2 and config.evaluation.seed == 0  # default
+    small, other = config.rows
+    assert small.flags == ("--positional-encoding", "sinusoidal") and other.label == "other"
+    assert small.paper == {"accuracy": 42.01, "fid_w": 3.57}
+    argv = config.train_argv(small, 1, "R", threads=1, resume=True)
+    assert argv[:7] == ["train", "--data", "synthetic", "--persons", "1", "--model", "actformer"]
+    assert argv[7:] == ["--batch-size", "4", "--eval-every", "0", "--positional-encoding",
+                        "sinusoidal", "--iterations", "4", "--seed", "1", "--out", "R",
+                        "--threads", "1", "--resume"]  # fmt: skip
+    evaluate = config.evaluate_argv(small, "R", "R/e.json")
+    assert evaluate[:3] == ["evaluate", "--checkpoint", str(Path("R") / "model.safetensors")]
+    assert evaluate[-2:] == ["--out", "R/e.json"]
+    # the hashes: the budget changes the row's hash, not the training's
+    longer = load_table(write_table(tmp_path, TABLE.replace("iterations = 4", "iterations = 8")))
+    assert longer.train_hash(longer.rows[0], 0) == config.train_hash(small, 0)
+    assert longer.row_hash(longer.rows[0]) != config.row_hash(small)
+    assert config.train_hash(small, 0) != config.train_hash(small, 1)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ('title = "A tiny table"\n', "", r"title: missing field"),
+        ("persons = 1\n", 'persons = "one"\n', r"data\.persons: expected an integer ≥ 1, got a string"),
+        ("iterations = 4", "iterations = 0", r"training\.iterations: expected an integer ≥ 1, got 0"),
+        ("seeds = [0, 1]", "seeds = [0]", r"training\.seeds: expected a list of at least 2"),
+        ("seeds = [0, 1]", "seeds = [1, 1]", r"training\.seeds: expected distinct seeds"),
+        ('real = "test"', 'real = "val"', r"evaluation\.real: expected one of test, train"),
+        ("per_class = 2\n", "", r"evaluation\.per_class: missing field"),
+        ('"--batch-size 4', '"--seed 3 --batch-size 4', r"training\.flags: --seed is set by the runner"),
+        ('name = "other"', 'name = "small"', r"rows\[1\]\.name: 'small' is used twice"),
+        ('name = "other"', 'name = "Other Row"', r"rows\[1\]\.name: expected lower-case"),
+        ('model = "action2motion"', "model = 3", r"rows\[1\]\.model: expected a string, got an integer"),
+        ("paper = { accuracy", "paper = { acc", r"rows\[0\]\.paper\.acc: unknown column"),
+        ('label = "Small model"', 'lable = "x"', r"rows\[0\]\.lable: unknown field"),
+        ('paper_source = "the paper, Table 9"\n', "", r"paper_source: missing field"),
+        ("per_class = 2", "per_class = 2.5", r"evaluation\.per_class: expected an integer ≥ 2, got a number"),
+        ("[data]", "[data", r"not valid TOML"),
+    ],
+)  # fmt: skip
+def test_bad_table_files_name_the_file_and_the_field(tmp_path, old, new, message):
+    assert old in TABLE
+    path = write_table(tmp_path, TABLE.replace(old, new, 1))
+    with pytest.raises(ExperimentConfigError, match=message) as error:
+        load_table(path)
+    assert str(error.value).startswith(f"{path}: ") and "\n" not in str(error.value)
+
+
+def test_flags_are_checked_by_the_train_commands_parser(tmp_path):
+    from cli.experiment import check_train_argv
+
+    load_table(write_table(tmp_path), check_train=check_train_argv)  # a good table passes
+    cases = [
+        ('model = "action2motion"', 'model = "gcn"', r"rows\[1\] \(other\): .*invalid choice: 'gcn'"),
+        ('model = "action2motion"', 'model = "action2motion"\nflags = "--loss hinge"',
+         r"rows\[1\] \(other\): --loss is a flag of --model actformer and csgn, not of --model "
+         "action2motion"),
+        ("--eval-every 0", "--eval-every 0 --no-such-flag", r"unrecognized arguments: --no-such-flag"),
+        ("--eval-every 0", "--eval-every 0 --iter 9", r"unrecognized arguments: --iter 9"),
+        ("--eval-every 0", "--eval-every zero", r"--eval-every: invalid int value"),
+    ]  # fmt: skip
+    for old, new, message in cases:
+        path = write_table(tmp_path, TABLE.replace(old, new, 1), name="bad")
+        with pytest.raises(ExperimentConfigError, match=message):
+            load_table(path, check_train=check_train_argv)
+
+
+def test_the_committed_tables_load_and_name_their_paper_numbers():
+    from cli.experiment import check_train_argv
+
+    paths = sorted((ROOT / "experiments").glob("*.toml"))
+    assert {p.stem for p in paths} >= {"table1_synthetic", "table1_mocap", "table2_synthetic",
+                                        "table3_synthetic", "table4_synthetic",
+                                        "table5_synthetic", "table5_group"}  # fmt: skip
+    for path in paths:
+        config = load_table(path, check_train=check_train_argv)
+        assert config.paper_source and all(row.paper for row in config.rows), path
+        assert len(config.seeds) >= 2 and len({config.iterations}) == 1
+
+
+# --- aggregation and Markdown ---------------------------------------------------------
+
+
+def fake_report(accuracy: float, fid: float, fid_a: float | None = None) -> dict:
+    def section(shift: float) -> dict:
+        return {"accuracy": accuracy + shift, "fid_w": fid, "fid_m": 2 * fid,
+                "fid_a": fid_a, "diversity": {"mean": 5.0 + fid, "half_width": 0.1},
+                "multimodality": {"mean": 1.0 + fid / 10, "half_width": 0.1}}  # fmt: skip
+
+    return {"generated": section(0.0), "real": {**section(0.0), "accuracy": 0.99, "fid_w": 0.07}}
+
+
+def test_summarise_is_the_mean_and_sample_standard_deviation():
+    values = [3.0, 4.5, 10.25]
+    summary = summarise(values)
+    assert summary["mean"] == pytest.approx(np.mean(values))
+    assert summary["std"] == pytest.approx(np.std(values, ddof=1))
+    assert summary["n"] == 3 and summary["values"] == values
+    assert summarise([2.0])["std"] is None and summarise([])["mean"] is None
+
+
+def test_aggregate_over_seeds_against_numpy(tmp_path):
+    config = load_table(write_table(tmp_path))
+    accuracies, fids = [0.5, 0.625], [9.0, 12.5]
+    reports = [fake_report(a, f) for a, f in zip(accuracies, fids, strict=True)]
+    evaluations = {"small": dict(enumerate(reports))}
+    table = aggregate(config, evaluations)
+    small, other = table["rows"]
+    acc = small["metrics"]["accuracy"]
+    assert acc["mean"] == pytest.approx(100 * np.mean(accuracies))
+    assert acc["std"] == pytest.approx(100 * np.std(accuracies, ddof=1)) and acc["n"] == 2
+    assert small["metrics"]["fid_m"]["std"] == pytest.approx(np.std(2 * np.array(fids), ddof=1))
+    assert small["metrics"]["diversity"]["mean"] == pytest.approx(5 + np.mean(fids))
+    assert "fid_a" not in small["metrics"]  # no report has FID^a
+    assert other["seeds"] == [] and other["metrics"]["fid_w"]["n"] == 0
+    assert table["real"]["accuracy"]["mean"] == pytest.approx(99.0)
+    assert table["real"]["fid_w"]["std"] == 0.0
+    assert json.loads(json.dumps(table)) == table  # JSON as it is
+
+
+def _finished_run(runs: Path, config, row, seed: int, report: dict) -> Path:
+    """A run folder as the runner leaves it (test fixture, not a result)."""
+    run = run_folder(runs, config, row, seed)
+    run.mkdir(parents=True)
+    write_marker(config, row, seed, run)
+    (run / "training_state.safetensors").write_bytes(b"-")
+    (run / "model.json").write_text(json.dumps({"iteration": config.iterations}))
+    stamped = {**report, "experiment": evaluation_stamp(config, row, seed)}
+    (run / EVALUATION_FILE).write_text(json.dumps(stamped))
+    return run
+
+
+def test_markdown_of_finished_evaluations(tmp_path):
+    config = load_table(write_table(tmp_path))
+    runs = tmp_path / "runs"
+    small, other = config.rows
+    _finished_run(runs, config, small, 0, fake_report(0.5, 9.0, fid_a=4.0))
+    _finished_run(runs, config, small, 1, fake_report(0.625, 12.5, fid_a=6.0))
+    stale = _finished_run(runs, config, other, 0, fake_report(0.1, 50.0))
+    report = json.loads((stale / EVALUATION_FILE).read_text())
+    report["experiment"]["row_hash"] = "0" * 16  # evaluated under other settings: not counted
+    (stale / EVALUATION_FILE).write_text(json.dumps(report))
+    found = finished_evaluations(runs, config)
+    assert sorted(found["small"]) == [0, 1] and found["other"] == {}
+    assert [s.status for s in table_states(runs, config)] == ["done", "done", "trained", "missing"]
+    text = table_markdown(aggregate(config, found))
+    lines = text.splitlines()
+    assert lines[0] == "### A tiny table"
+    header = next(line for line in lines if line.startswith("| row"))
+    assert header == ("| row | n | Accuracy (%) ↑ | FID_w ↓ | FID_m ↓ | FID^a ↓ | Diversity → | "
+                      "Multimodality → | paper Acc. (%) | paper FID_w |")  # fmt: skip
+    row = next(line for line in lines if line.startswith("| Small model"))
+    acc, fid_w = np.array([50.0, 62.5]), np.array([9.0, 12.5])
+    assert row.startswith(f"| Small model | 2 | {acc.mean():.2f} ± {acc.std(ddof=1):.2f} | "
+                          f"{fid_w.mean():.3f} ± {fid_w.std(ddof=1):.3f} |")  # fmt: skip
+    assert row.endswith("| 42.01 | 3.57 |")
+    assert "| other | 0 | — | — |" in text
+    assert "Not yet measured in this repository: other." in text
+    assert next(line for line in lines if line.startswith("| Real")).startswith(
+        "| Real (reference) | 2 | 99.00 ± 0.00 | 0.070 ± 0.000 |"
+    )
+
+
+def test_table_command_writes_markdown_json_and_figure(tmp_path):
+    from cli.experiment import write_table as write_outputs
+
+    config = load_table(write_table(tmp_path))
+    runs = tmp_path / "runs"
+    _finished_run(runs, config, config.rows[0], 0, fake_report(0.5, 9.0))
+    paths = write_outputs(config, runs, tmp_path / "out" / "tiny")
+    assert [p.name for p in paths] == ["tiny.md", "tiny.json", "tiny.png"]
+    assert paths[2].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    table = json.loads(paths[1].read_text())
+    assert table["rows"][0]["metrics"]["accuracy"]["values"] == [50.0]
+    assert "50.00 (n = 1)" in paths[0].read_text()
+
+
+# --- scheduling, with a stand-in for main.py --------------------------------------------
+
+FAKE_MAIN = textwrap.dedent(
+    """\
+    import json, os, sys
+    from pathlib import Path
+
+    argv = sys.argv[1:]
+    def value(option):
+        return argv[argv.index(option) + 1]
+    with open(os.environ["FAKE_CALLS"], "a") as calls:
+        calls.write(json.dumps(argv) + "\\n")
+    if argv[0] == "train":
+        out, budget = Path(value("--out")), int(value("--iterations"))
+        start = 0
+        if "--resume" in argv:
+            start = json.loads((out / "model.json").read_text())["iteration"]
+        elif (out / "training_state.safetensors").exists():
+            sys.exit("already holds a run")
+        out.mkdir(parents=True, exist_ok=True)
+        stop = budget
+        if os.environ.get("FAKE_CRASH") and os.environ["FAKE_CRASH"] in str(out):
+            stop = budget // 2
+        for iteration in range(start + 1, stop + 1):
+            with open(out / "metrics.jsonl", "a") as log:
+                log.write(json.dumps({"iteration": iteration}) + "\\n")
+        (out / "training_state.safetensors").write_bytes(b"-")
+        (out / "model.json").write_text(json.dumps({"iteration": stop}))
+        sys.exit(1 if stop < budget else 0)
+    if argv[0] == "evaluate":
+        seed = int(Path(value("--checkpoint")).parent.name.removeprefix("seed"))
+        section = {"accuracy": 0.5 + 0.1 * seed, "fid_w": 3.0 + seed, "fid_m": 6.0, "fid_a": None,
+                   "diversity": {"mean": 5.0}, "multimodality": {"mean": 1.0}}
+        Path(value("--out")).write_text(json.dumps({"generated": section, "real": section}))
+    """
+)
+
+
+@pytest.fixture
+def fake_main(tmp_path, monkeypatch):
+    script = tmp_path / "fake_main.py"
+    script.write_text(FAKE_MAIN, encoding="utf-8")
+    calls = tmp_path / "calls.jsonl"
+    monkeypatch.setenv("FAKE_CALLS", str(calls))
+    monkeypatch.delenv("FAKE_CRASH", raising=False)
+
+    def read_calls() -> list[list[str]]:
+        if not calls.exists():
+            return []
+        lines = calls.read_text().splitlines()
+        calls.unlink()
+        return [json.loads(line) for line in lines]
+
+    return (sys.executable, str(script)), read_calls
+
+
+def _runner(config, runs, main, jobs=2):
+    from cli.experiment import TableRunner
+
+    return TableRunner(config, runs, jobs=jobs, threads=1, main=main, say=lambda line: None)
+
+
+def _mtimes(folder: Path) -> dict[Path, int]:
+    return {p: p.stat().st_mtime_ns for p in folder.rglob("*") if p.is_file()}
+
+
+def test_runner_trains_and_evaluates_then_retrains_nothing(tmp_path, fake_main):
+    main, calls = fake_main
+    config = load_table(write_table(tmp_path))
+    runs = tmp_path / "runs"
+    report = _runner(config, runs, main).run()
+    everything = ["small/seed0", "small/seed1", "other/seed0", "other/seed1"]
+    assert sorted(report["trained"]) == sorted(report["evaluated"]) == sorted(everything)
+    assert report["failed"] == [] and report["skipped"] == []
+    assert [s.status for s in table_states(runs, config)] == ["done"] * 4
+    assert sorted(c[0] for c in calls()) == ["evaluate"] * 4 + ["train"] * 4
+    assert not list(runs.rglob("experiment.lock")) and not list(runs.rglob("*.partial.json"))
+    before = _mtimes(runs)
+    again = _runner(config, runs, main).run()
+    assert again["trained"] == again["evaluated"] == []
+    assert sorted(again["skipped"]) == sorted(everything)
+    assert calls() == [] and _mtimes(runs) == before
+    # new evaluation settings: evaluated again, not trained again
+    evaluate_more = write_table(tmp_path, TABLE.replace("per_class = 2", "per_class = 3"))
+    report = _runner(load_table(evaluate_more), runs, main).run()
+    assert report["trained"] == [] and len(report["evaluated"]) == 4
+    assert {c[0] for c in calls()} == {"evaluate"}
+
+
+def test_an_interrupted_run_is_resumed_and_a_raised_budget_continues(
+    tmp_path, fake_main, monkeypatch
+):
+    main, calls = fake_main
+    config = load_table(write_table(tmp_path))
+    runs = tmp_path / "runs"
+    monkeypatch.setenv("FAKE_CRASH", str(Path("other") / "seed1"))
+    report = _runner(config, runs, main, jobs=1).run()
+    assert report["failed"] == ["other/seed1"] and len(report["evaluated"]) == 3
+    state = table_states(runs, config)[-1]
+    assert (state.status, state.iteration) == ("partial", 2)
+    calls()
+    monkeypatch.delenv("FAKE_CRASH")
+    done = {p: t for p, t in _mtimes(runs).items() if "other/seed1" not in p.as_posix()}
+    report = _runner(config, runs, main).run()
+    assert report["trained"] == report["evaluated"] == ["other/seed1"]
+    (train, evaluate) = calls()
+    assert train[0] == "train" and train[-1] == "--resume" and evaluate[0] == "evaluate"
+    assert {p: t for p, t in _mtimes(runs).items() if p in done} == done
+    lines = (run_folder(runs, config, config.rows[1], 1) / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(line)["iteration"] for line in lines] == [1, 2, 3, 4]
+    # a raised budget resumes every run and evaluates it again
+    longer = load_table(write_table(tmp_path, TABLE.replace("iterations = 4", "iterations = 6")))
+    report = _runner(longer, runs, main).run()
+    trains = [c for c in calls() if c[0] == "train"]
+    assert len(report["trained"]) == 4 and all(c[-1] == "--resume" for c in trains)
+
+
+def test_a_folder_trained_with_other_settings_is_refused(tmp_path, fake_main):
+    main, _ = fake_main
+    config = load_table(write_table(tmp_path))
+    runs = tmp_path / "runs"
+    _runner(config, runs, main).run()
+    changed = load_table(write_table(tmp_path, TABLE.replace("sinusoidal", "factored")))
+    before = _mtimes(runs)
+    with pytest.raises(ExperimentConfigError, match=r"small/seed0 was trained with other settings"):
+        _runner(changed, runs, main).run()
+    assert _mtimes(runs) == before
+
+
+def test_experiment_commands_report_bad_tables_in_one_line(tmp_path, capsys):
+    import main
+
+    bad = write_table(tmp_path, TABLE.replace('model = "action2motion"', 'model = "gcn"'), "bad")
+    expected = (
+        f"error: {bad}: rows[1] (other): argument --model: invalid choice: 'gcn' "
+        "(choose from 'actformer', 'action2motion', 'actor', 'csgn')"
+    )
+    for action in ("run", "status", "table"):
+        assert main.main(["experiment", action, str(bad), "--runs", str(tmp_path / "runs")]) == 2
+        assert capsys.readouterr().err.strip().splitlines() == [expected]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]  # nothing written
+    good = write_table(tmp_path)
+    assert main.main(["experiment", "status", str(good), "--runs", str(tmp_path / "runs")]) == 0
+    out = capsys.readouterr().out
+    assert "4 runs (4 missing)" in out and "small  seed 0   missing" in out
+    # and as a process: exit status 2, the one line on stderr
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    result = subprocess.run([sys.executable, str(ROOT / "main.py"), "experiment", "status",
+                             str(bad)], capture_output=True, text=True, env=env, timeout=120)  # fmt: skip
+    assert result.returncode == 2 and result.stderr.strip().splitlines() == [expected]
+
+
+# --- the real commands on a tiny table ------------------------------------------------
+
+
+def _tiny_cache_and_recognizer(folder: Path) -> tuple[Path, Path]:
+    """A cache of synthetic 1P clips (4 per action per split) and a tiny recogniser."""
+    from core.data.cache import CacheWriter
+    from core.data.prepare import limb_clip
+    from core.data.synthetic import synthetic_clips
+    from core.recognition import RecognitionConfig, synthetic_split, train_recognizer
+    from core.skeleton import NTU25
+
+    motions, labels, names = synthetic_clips(1, 8, 0)
+    cache = folder / "cache"
+    with CacheWriter(cache, dataset="test", name="tiny", skeleton=NTU25,
+                     representation="limbs", persons=1, fps=30.0) as writer:  # fmt: skip
+        for i, (motion, label) in enumerate(zip(motions, labels, strict=True)):
+            writer.add(limb_clip(motion, f"c{i}", ("train", "test")[i % 2], names[label]))
+        writer.commit(tuple(names))
+    train, test = synthetic_split(1, train_clips_per_action=2, test_clips_per_action=2)
+    config = RecognitionConfig(epochs=1, iterations_per_epoch=1, widths=(8, 8), strides=(1, 2),
+                               batch_size=8)  # fmt: skip
+    recognizer = folder / "recognizer.safetensors"
+    train_recognizer(train, test, recognizer, config)
+    return cache, recognizer
+
+
+@pytest.mark.slow
+def test_a_tiny_table_end_to_end_with_an_interruption(tmp_path):
+    cache, recognizer = _tiny_cache_and_recognizer(tmp_path)
+    text = (
+        TABLE.replace('data = "synthetic"', f'data = "{cache}"')
+        .replace('recognizer = "default"', f'recognizer = "{recognizer}"')
+        .replace("iterations = 4", "iterations = 2")
+        .replace("--batch-size 4", "--batch-size 4 --kernels reference --checkpoint-every 1")
+    )
+    path = write_table(tmp_path, text)
+    runs, out = tmp_path / "runs", tmp_path / "out" / "tiny"
+    command = [sys.executable, str(ROOT / "main.py"), "experiment", "run", str(path),
+               "--runs", str(runs), "--out", str(out), "--jobs", "1"]  # fmt: skip
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    first = subprocess.Popen(command, env=env, start_new_session=True,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    finished = runs / "tiny" / "small" / "seed0" / EVALUATION_FILE
+    deadline = time.monotonic() + 240
+    while not finished.exists() and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    os.killpg(first.pid, signal.SIGKILL)  # the runner and whatever it had started
+    first.wait()
+    assert finished.exists()
+    kept = _mtimes(finished.parent)
+    result = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "already finished 1" in result.stdout.splitlines()[-1]
+    assert _mtimes(finished.parent) == kept  # not retrained, not re-evaluated
+    table = json.loads(out.with_suffix(".json").read_text())
+    assert [row["seeds"] for row in table["rows"]] == [[0, 1], [0, 1]]
+    assert "Not yet measured" not in out.with_suffix(".md").read_text()
+    before = _mtimes(runs)
+    result = subprocess.run(command, env=env, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0 and "trained 0, evaluated 0, already finished 4" in result.stdout
+    assert _mtimes(runs) == before
