@@ -50,11 +50,15 @@ format: venv
 	$(BIN)/ruff check --fix $(SOURCES)
 	$(BIN)/ruff format $(SOURCES)
 
+# One pytest-xdist worker per core, each test file on one worker (its module fixtures
+# built once); tests/conftest.py gives each worker one torch thread.
+PYTEST := $(BIN)/python -m pytest -n auto --dist loadfile
+
 test: venv system-deps lint
 	@if command -v xvfb-run >/dev/null 2>&1; then \
-		xvfb-run -a -s "-screen 0 1280x1024x24" $(BIN)/python -m pytest; \
+		xvfb-run -a -s "-screen 0 1280x1024x24" $(PYTEST); \
 	else \
-		QT_QPA_PLATFORM=offscreen $(BIN)/python -m pytest; \
+		QT_QPA_PLATFORM=offscreen $(PYTEST); \
 	fi
 
 # Build outputs and tool caches; the virtualenv stays (`rm -rf .venv` to rebuild it).

@@ -18,7 +18,6 @@ iteration in progress.
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from collections.abc import Callable
@@ -101,13 +100,15 @@ TrainerFactory = Callable[[TrainingRequest], "Trainer"]
 
 def read_run_info(out_dir: str | Path) -> dict:
     """A run folder's ``run.json``; raises ValueError when it is missing or unreadable."""
+    from core.schema import read_json_file
+
     path = Path(out_dir) / "run.json"
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ValueError(f"{out_dir} is not a run folder ({path.name} not found)") from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: cannot read the run description ({exc})") from None
+    if not path.is_file():
+        raise ValueError(f"{out_dir} is not a run folder ({path.name} not found)")
+    info = read_json_file(path, ValueError, what="run description")
+    if not isinstance(info, dict):
+        raise ValueError(f"{path}: expected a JSON object, got {type(info).__name__}")
+    return info
 
 
 def can_resume(out_dir: str | Path) -> bool:

@@ -46,6 +46,10 @@ FORMATS = (
 CLASSES = ("accepted", "refused", "crash", "blowup", "hang", "nonfinite")
 SHARED_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
 
+# Mutated files are cut to this size: readers hold a file in memory, and a file larger than
+# the memory limit would count as a blow-up of the harness, not of the reader.
+MAX_INPUT_BYTES = 64 << 20
+
 # A seed: file name → bytes; the first file is the one the reader is given.
 Seed = dict[str, bytes]
 
@@ -91,7 +95,8 @@ def bvh_seeds() -> list[Seed]:
     return seeds
 
 
-def _ntu_text(frames: int, bodies: int) -> str:
+def ntu_text(frames: int, bodies: int) -> str:
+    """A valid NTU ``.skeleton`` text: ``frames`` frames of ``bodies`` bodies of 25 joints."""
     out = [str(frames)]
     for f in range(frames):
         out.append(str(bodies))
@@ -105,9 +110,7 @@ def _ntu_text(frames: int, bodies: int) -> str:
 
 
 def ntu_seeds() -> list[Seed]:
-    return [
-        {"S001C001P001R001A001.skeleton": _ntu_text(f, b).encode()} for f, b in ((3, 1), (2, 2))
-    ]
+    return [{"S001C001P001R001A001.skeleton": ntu_text(f, b).encode()} for f, b in ((3, 1), (2, 2))]
 
 
 def _motion_bytes(persons: int, frames: int, builtin: bool) -> bytes:
@@ -511,7 +514,8 @@ def _npz_mutation(data: bytes, rng: random.Random) -> bytes:
         descr = rng.choice(("|O", "<U0", "|V8", ">f4", "<f8", "<i8", "|b1", "<c16", "<M8[s]"))
         members[name] = _npy_header(array.shape, descr) + raw[-array.nbytes :]
     elif choice == 2 and array is not None and array.dtype.kind in "fiu" and array.size:
-        bad = array.astype(np.float64 if array.dtype.kind == "f" else array.dtype)
+        with np.errstate(all="ignore"):
+            bad = array.astype(np.float64 if array.dtype.kind == "f" else array.dtype)
         flat = bad.reshape(-1)
         values = (
             (np.nan, np.inf, -np.inf, 1e300)
@@ -604,6 +608,7 @@ def mutate(seed: Seed, rng: random.Random) -> Seed:
                 out[name] = _text_mutation(data, rng)
         except Exception:  # noqa: BLE001 - a damaged input this mutation cannot rewrite
             out[name] = _byte_mutation(data, rng)
+        out[name] = out[name][:MAX_INPUT_BYTES]  # repeated duplications can reach gigabytes
     return out
 
 

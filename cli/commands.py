@@ -7,7 +7,6 @@ nothing partial (files are written atomically).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from collections.abc import Callable
@@ -424,10 +423,12 @@ def _run_info(out: Path) -> dict:
     path = out / "run.json"
     if not path.exists():
         return {}
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise UsageError(f"{path}: cannot read the run description ({exc})") from None
+    from core.schema import read_json_file
+
+    info = read_json_file(path, UsageError, what="run description")
+    if not isinstance(info, dict):
+        raise UsageError(f"{path}: expected a JSON object, got {type(info).__name__}")
+    return info
 
 
 def cmd_train(args: argparse.Namespace) -> int:

@@ -255,6 +255,8 @@ class MotionSampler:
             generator.load_state_dict(tensors)
             for key in ("class_names", "skeleton", "fps", "bone_lengths"):
                 info[key]  # noqa: B018 - presence check
+        except CheckpointError:
+            raise
         except (KeyError, TypeError, RuntimeError, ValueError, IndexError, OverflowError) as exc:
             raise CheckpointError(
                 f"{path}: model does not match its description ({one_line(exc)})"

@@ -21,6 +21,11 @@ if (
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 os.environ.setdefault("QT_API", "pyside6")  # pyvistaqt goes through qtpy
 
+# Under pytest-xdist (`make test` runs one worker per core) each worker is one core's
+# worth: more intra-op threads would only make the workers fight over the cores.
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    torch.set_num_threads(1)
+
 from motions import walking_motion  # noqa: E402  (tests/ is on sys.path)
 
 from core.motion import Motion  # noqa: E402

@@ -192,5 +192,5 @@ def _reports(window, expected, tmp_path, monkeypatch) -> None:
     assert [title for title, _ in dialogs] == ["Cannot open the report"] * 2
     assert all("\n" not in text for _, text in dialogs)
     assert "another model" in dialogs[0][1] and "1 person(s), the model 2" in dialogs[0][1]
-    assert str(garbled) in dialogs[1][1] and "not JSON" in dialogs[1][1]
+    assert str(garbled) in dialogs[1][1] and "not valid JSON" in dialogs[1][1]
     _assert_shows(panel, expected)  # the view keeps what it showed

@@ -210,7 +210,7 @@ def test_a_folder_that_is_no_cache_is_refused(panel, tmp_path) -> None:
         pick(panel.data_box, OPEN_CACHE)
     assert [title for title, _ in panel.errors] == ["Could not open the data set"] * 3
     assert panel.errors[0][1].startswith(f"{plain}: not a prepared cache (manifest.json not")
-    assert panel.errors[1][1] == f"{broken}: manifest.json has no persons"
+    assert panel.errors[1][1].startswith(f"{broken / 'manifest.json'}: field 'dataset' must be")
     assert panel.errors[2][1].startswith(f"{tmp_path / 'missing'}: cache folder not found")
     # The previous choice stays, in the box and in the request.
     assert panel.data_spec == str(cache) and panel.data_box.currentData() == str(cache)

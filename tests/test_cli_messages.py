@@ -130,3 +130,14 @@ def test_headless_rendering_prints_no_library_warnings(tmp_path) -> None:
                       "--out", str(out), env=env)  # fmt: skip
     assert result.returncode == 0, result.stderr
     assert result.stderr == "" and out.exists()
+
+
+def test_reset_settings_clears_the_users_settings(tmp_path) -> None:
+    ini = tmp_path / "ActFormerLab" / "ActFormer Lab.ini"
+    ini.parent.mkdir()
+    ini.write_text("[model]\nsource=default:2\n")
+    env = {**os.environ, "XDG_CONFIG_HOME": str(tmp_path), "HOME": str(tmp_path)}
+    result = run_main("--reset-settings", env=env)
+    assert (result.returncode, result.stderr) == (0, "")
+    assert result.stdout == f"settings reset: {ini}\n"
+    assert "source" not in ini.read_text()

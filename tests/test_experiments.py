@@ -399,6 +399,13 @@ def test_experiment_commands_report_bad_tables_in_one_line(tmp_path, capsys):
         assert main.main(["experiment", action, str(bad), "--runs", str(tmp_path / "runs")]) == 2
         assert capsys.readouterr().err.strip().splitlines() == [expected]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]  # nothing written
+    missing = write_table(tmp_path, TABLE.replace('"default"', '"no/such.safetensors"'), "missing")
+    assert main.main(["experiment", "run", str(missing), "--runs", str(tmp_path / "runs")]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"error: {missing}: evaluation.recognizer: recogniser no/such.safetensors does not "
+        "exist (see docs/paper-tables.md for the command that trains it)"
+    ]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml", "missing.toml"]
     good = write_table(tmp_path)
     assert main.main(["experiment", "status", str(good), "--runs", str(tmp_path / "runs")]) == 0
     out = capsys.readouterr().out

@@ -14,6 +14,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from bench.fuzz import ntu_text
 from core.data.ntu import NTUError, parse_skeleton_text, read_skeleton, sequence_to_motion
 
 FUZZ = settings(
@@ -24,16 +25,7 @@ FUZZ = settings(
 
 
 def _valid_text(frames: int = 3, bodies: int = 2) -> str:
-    out = [str(frames)]
-    for f in range(frames):
-        out.append(str(bodies))
-        for b in range(bodies):
-            out.append(f"7205759403793{b} 0 1 2 1 2 0 0.01 -0.02 2")
-            out.append("25")
-            for j in range(25):
-                out.append(f"{0.01 * j + b:.4f} {0.04 * j - 0.5:.4f} {3 + 0.01 * f:.4f} "
-                           "250.5 200.2 960 540 0.9 0.1 0.2 0.3 2")  # fmt: skip
-    return "\n".join(out) + "\n"
+    return ntu_text(frames, bodies)
 
 
 VALID = _valid_text()

@@ -53,7 +53,7 @@ def test_plot_training_command(run, tmp_path):
 def test_plot_training_names_bad_line(tmp_path):
     log = tmp_path / "metrics.jsonl"
     log.write_text('{"iteration": 1}\nnot json\n')
-    with pytest.raises(ValueError, match=r"metrics.jsonl:2: not a JSON line"):
+    with pytest.raises(ValueError, match=r"metrics.jsonl:2: not valid JSON"):
         read_metrics(log)
 
 

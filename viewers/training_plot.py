@@ -2,30 +2,21 @@
 
 from __future__ import annotations
 
-import json
 import os
-from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from core import checkpoint  # noqa: E402
 from core.atomic import atomic_path  # noqa: E402
 
 
 def read_metrics(path: str | os.PathLike) -> list[dict]:
-    """The log lines of a run folder (or of a ``metrics.jsonl`` file)."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / "metrics.jsonl"
-    rows = []
-    for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
-        if line.strip():
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError as exc:
-                raise ValueError(f"{path}:{number}: not a JSON line ({exc})") from None
+    """The log lines of a run folder (or of a ``metrics.jsonl`` file), a torn last line
+    dropped; `CheckpointError` (a ValueError) names the file and line of a damaged one."""
+    rows, _ = checkpoint.read_metrics(path)
     return rows
 
 

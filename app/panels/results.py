@@ -19,7 +19,6 @@ nearest-training-clip check.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +48,7 @@ from app.models import display_name
 from app.state import AppState
 from core.data.dataset import SYNTHETIC_CLIPS_PER_ACTION, MotionDataset
 from core.sampling import MotionSampler
+from core.schema import read_json_file
 
 DEFAULT_PER_CLASS = 20  # samples per class (the protocol's 100 takes minutes on a laptop)
 DEFAULT_REPEATS = 20
@@ -149,12 +149,7 @@ def read_report(path: str | Path) -> dict:
     """An evaluation report (``main.py evaluate --out``); raises `ReportError` naming the
     file and what is wrong."""
     path = Path(path)
-    try:
-        report = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ReportError(f"{path}: cannot read it ({exc})") from None
-    except json.JSONDecodeError as exc:
-        raise ReportError(f"{path}: not JSON (line {exc.lineno}: {exc.msg})") from None
+    report = read_json_file(path, ReportError, what="evaluation report", allow_nan=True)
     if not isinstance(report, dict):
         raise ReportError(f"{path}: not an evaluation report (a JSON object is expected)")
     missing = [key for key in REPORT_FIELDS if key not in report]
