@@ -194,3 +194,53 @@ def _reports(window, expected, tmp_path, monkeypatch) -> None:
     assert "another model" in dialogs[0][1] and "1 person(s), the model 2" in dialogs[0][1]
     assert str(garbled) in dialogs[1][1] and "not valid JSON" in dialogs[1][1]
     _assert_shows(panel, expected)  # the view keeps what it showed
+
+
+def _two_split_cache(folder, persons: int = 2) -> None:
+    """A prepared cache with a ``train`` (4 clips) and a ``test`` (2 clips) split."""
+    from toy_data import toy_motions
+
+    from core.data.cache import CacheWriter
+    from core.data.prepare import limb_clip
+    from core.skeleton import NTU25
+
+    with CacheWriter(folder, dataset="toy", name="toy2", skeleton=NTU25,
+                     representation="limbs", persons=persons, fps=30.0) as writer:  # fmt: skip
+        for i, motion in enumerate(toy_motions(persons, 6)):
+            writer.add(limb_clip(motion, f"clip{i}", "train" if i < 4 else "test", f"c{i % 2}"))
+        writer.commit(("c0", "c1"))
+
+
+def test_a_chosen_cache_and_recogniser_are_what_the_model_is_measured_against(
+    qtbot, tmp_path, tmp_path_factory
+) -> None:
+    from app_models import tiny_recognizer
+
+    from app.panels.results import default_inputs
+
+    cache, recognizer = tmp_path / "cache", tiny_recognizer(tmp_path_factory, persons=2)
+    _two_split_cache(cache)
+    panel = ResultsPanel(AppState(), lambda *e: None)
+    asked = iter([None, str(cache)])  # cancelled first: the previous choice comes back
+    panel.ask_cache_folder = lambda: next(asked)
+    panel.ask_recognizer_path = lambda: str(recognizer)
+    open_data = panel.data_box.findData(None)
+    panel._choose(panel.data_box, open_data)
+    assert panel.settings.data == "synthetic" and panel.data_box.currentIndex() == 0
+    panel._choose(panel.data_box, open_data)
+    panel._choose(panel.recognizer_box, panel.recognizer_box.findData(None))
+    settings = panel.settings
+    assert (settings.data, settings.recognizer) == (str(cache), str(recognizer))
+    assert not panel.real_clips_spin.isEnabled()
+    assert panel.data_box.currentText() == "cache"
+
+    class TwoPersons:  # default_inputs needs the model's person count only
+        persons = 2
+
+    inputs = default_inputs(TwoPersons(), settings)
+    assert len(inputs.real.clips) == 2 and len(inputs.training.clips) == 4
+    assert inputs.recognizer.source.endswith("recognizer.safetensors")
+    bad = EvaluationSettings(data=str(tmp_path / "nowhere"))
+    with pytest.raises(ValueError, match="nowhere"):
+        default_inputs(TwoPersons(), bad)
+    _close(panel)

@@ -11,10 +11,11 @@ one of another model (other persons, actions or data set) is refused with a one-
 error and the view keeps what it showed.
 
 What the evaluation is measured against is an `EvaluationInputs`, made for a model by an
-injectable factory: by default, as ``main.py evaluate`` does, the embedded recogniser for
-the model's persons (and the single-person one for FID^a), the synthetic held-out set
-(seed 1) as the real data and the synthetic training set (seed 0) for the
-nearest-training-clip check.
+injectable factory: by default, as ``main.py evaluate`` does, the recogniser chosen in the
+tab (the embedded one for the model's persons, or a file; the single-person one for FID^a)
+and the real data chosen there: the synthetic held-out set (seed 1) as the real data and
+the synthetic training set (seed 0) for the nearest-training-clip check, or a prepared
+cache's ``test`` and ``train`` splits (``main.py evaluate --data CACHE``).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import pyqtgraph as pg
 from PySide6.QtCore import QObject, Qt, QThread, Signal, Slot
 from PySide6.QtWidgets import (
     QAbstractItemView,
+    QComboBox,
     QFileDialog,
     QFormLayout,
     QGroupBox,
@@ -66,6 +68,7 @@ METRIC_ROWS: tuple[tuple[str, str, str], ...] = (
     ("Multimodality →", "multimodality", "interval"),
 )
 REPORT_FIELDS = ("class_names", "persons", "dataset", "generated", "real")
+OPEN_ITEM = "Open…"
 
 
 class ReportError(ValueError):
@@ -92,30 +95,42 @@ class EvaluationSettings:
     repeats: int = DEFAULT_REPEATS
     seed: int = 0
     real_clips: int = SYNTHETIC_CLIPS_PER_ACTION
+    data: str = "synthetic"  # or a cache folder of `main.py prepare` (test + train splits)
+    recognizer: str = "default"  # or a recogniser .safetensors
 
 
 InputsFactory = Callable[[MotionSampler, EvaluationSettings], EvaluationInputs]
 
 
 def default_inputs(sampler: MotionSampler, settings: EvaluationSettings) -> EvaluationInputs:
-    """As ``main.py evaluate`` by default (with ``settings.real_clips`` clips per action),
-    for a model of the synthetic data; raises ValueError saying what is missing."""
-    from core.data.dataset import synthetic_dataset
+    """As ``main.py evaluate --data D --recognizer R`` with the tab's choices (synthetic
+    data: ``settings.real_clips`` clips per action); raises ValueError saying what is
+    missing or wrong, naming the file."""
+    from core.data.dataset import load_dataset, synthetic_dataset
     from core.recognition import default_recognizer_path, load_recognizer
 
     persons = sampler.persons
-    path = default_recognizer_path(persons)
-    if not path.is_file():
-        raise ValueError(
-            f"no recogniser for {persons}-person motions: {path} does not exist (train one "
-            f"with 'main.py train-recognizer --persons {persons}')"
-        )
+    if settings.recognizer == "default":
+        path = default_recognizer_path(persons)
+        if not path.is_file():
+            raise ValueError(
+                f"no recogniser for {persons}-person motions: {path} does not exist (train "
+                f"one with 'main.py train-recognizer --persons {persons}', or open one)"
+            )
+    else:
+        path = Path(settings.recognizer)
+    if settings.data == "synthetic":
+        real = synthetic_dataset(persons, seed=1, clips_per_action=settings.real_clips)
+        training = synthetic_dataset(persons, seed=0, clips_per_action=settings.real_clips)
+    else:
+        real = load_dataset(f"{settings.data}:test", persons)
+        training = load_dataset(f"{settings.data}:train", persons)
     single_path = default_recognizer_path(1)
     single = load_recognizer(single_path) if persons > 1 and single_path.is_file() else None
     return EvaluationInputs(
         recognizer=load_recognizer(path),
-        real=synthetic_dataset(persons, seed=1, clips_per_action=settings.real_clips),
-        training=synthetic_dataset(persons, seed=0, clips_per_action=settings.real_clips),
+        real=real,
+        training=training,
         single_person_recognizer=single,
     )
 
@@ -352,7 +367,9 @@ class ResultsPanel(QWidget):
     Args:
         state: the lab's state.
         report_error: failures (an evaluation that cannot run, a report that does not fit).
-        ask_report_path: a report file chosen by the user (default: a `QFileDialog`).
+        ask_report_path: a report file chosen by the user (default: a `QFileDialog`); the
+            attributes ``ask_cache_folder`` and ``ask_recognizer_path`` (same kind) pick the
+            real data and the recogniser.
         make_inputs: what a model is evaluated against (default: `default_inputs`).
         threaded: evaluate on a worker thread (False: on the GUI thread, for tests).
     """
@@ -371,6 +388,8 @@ class ResultsPanel(QWidget):
         self.state = state
         self.report_error = report_error
         self.ask_report_path = ask_report_path or self._ask_report_path
+        self.ask_cache_folder = self._ask_cache_folder
+        self.ask_recognizer_path = self._ask_recognizer_path
         self.make_inputs = make_inputs or default_inputs
         self.report: dict | None = None  # the report on screen
         self.runner = EvaluationRunner(threaded, self)
@@ -417,6 +436,20 @@ class ResultsPanel(QWidget):
             "Clips per action of the synthetic held-out and training sets (the protocol uses "
             f"{SYNTHETIC_CLIPS_PER_ACTION}; fewer is faster)"
         )
+        self.data_box = QComboBox(box)
+        self.data_box.addItem("Synthetic (held-out seed 1)", "synthetic")
+        self.data_box.addItem(OPEN_ITEM, None)
+        self.data_box.setToolTip(
+            "Real data: the synthetic held-out set, or a cache of 'main.py prepare' (its test "
+            "split is the real reference, its train split the nearest-clip check)"
+        )
+        self.data_box.activated.connect(lambda i: self._choose(self.data_box, i))
+        self.recognizer_box = QComboBox(box)
+        self.recognizer_box.addItem("Default (resources/)", "default")
+        self.recognizer_box.addItem(OPEN_ITEM, None)
+        self.recognizer_box.setToolTip("The recogniser whose features and labels score it")
+        self.recognizer_box.activated.connect(lambda i: self._choose(self.recognizer_box, i))
+        self._chosen = {self.data_box: 0, self.recognizer_box: 0}
         self.evaluate_button = QPushButton("Evaluate", box)
         self.evaluate_button.clicked.connect(self.evaluate)
         self.cancel_button = QPushButton("Cancel", box)
@@ -435,6 +468,8 @@ class ResultsPanel(QWidget):
         form.addRow("Samples per class", self.per_class_spin)
         form.addRow("Repeats", self.repeats_spin)
         form.addRow("Real clips per action", self.real_clips_spin)
+        form.addRow("Real data", self.data_box)
+        form.addRow("Recogniser", self.recognizer_box)
         form.addRow(buttons)
         form.addRow(self.progress_bar)
         form.addRow(self.status_label)
@@ -468,8 +503,27 @@ class ResultsPanel(QWidget):
     def settings(self) -> EvaluationSettings:
         return EvaluationSettings(
             self.per_class_spin.value(), self.repeats_spin.value(),
-            real_clips=self.real_clips_spin.value(),
+            real_clips=self.real_clips_spin.value(), data=self.data_box.currentData(),
+            recognizer=self.recognizer_box.currentData(),
         )  # fmt: skip
+
+    def _choose(self, box: QComboBox, index: int) -> None:
+        """``box``'s item ``index`` was picked: "Open…" asks for a path (added as an item
+        and selected; cancelled: the previous choice comes back)."""
+        if box.itemData(index) is None:
+            ask = self.ask_cache_folder if box is self.data_box else self.ask_recognizer_path
+            path = ask()
+            if not path:
+                box.setCurrentIndex(self._chosen[box])
+                return
+            index = box.findData(str(path))
+            if index < 0:
+                index = box.count() - 1
+                box.insertItem(index, Path(path).name, str(path))
+                box.setItemData(index, str(path), Qt.ItemDataRole.ToolTipRole)
+            box.setCurrentIndex(index)
+        self._chosen[box] = index
+        self.real_clips_spin.setEnabled(self.data_box.currentData() == "synthetic")
 
     def evaluate(self) -> bool:
         """Evaluate the lab's model (on the worker); returns whether it started. The report
@@ -549,6 +603,15 @@ class ResultsPanel(QWidget):
         path = self.ask_report_path()
         if path:
             self.open_report(path)
+
+    def _ask_cache_folder(self) -> str | None:
+        return QFileDialog.getExistingDirectory(self, "Real data: a prepared cache folder") or None
+
+    def _ask_recognizer_path(self) -> str | None:
+        path, _ = QFileDialog.getOpenFileName(
+            self, "Open a recogniser", "", "Recognisers (*.safetensors);;All files (*)"
+        )
+        return path or None
 
     def _ask_report_path(self) -> str | None:
         path, _ = QFileDialog.getOpenFileName(
