@@ -593,3 +593,22 @@ def test_each_control_changes_the_scene_and_its_pixels(lab, control: Control) ->
     assert window.errors == []
     if not pixels:
         pytest.skip("the GL viewport stays blank on Qt's offscreen platform: state only")
+
+
+def test_a_closed_window_with_the_default_error_reporter_is_freed(tmp_path) -> None:
+    """The default reporter (message boxes over the window) must not keep the window, and
+    with it its VTK objects, alive once it is closed."""
+    import gc
+    import weakref
+
+    window = MainWindow(
+        AppState(), settings=LabSettings(ini_settings(tmp_path / "lab.ini")), threaded=False,
+        manual_clock=True,
+    )  # fmt: skip
+    alive = weakref.ref(window)
+    window.close()
+    window.deleteLater()
+    QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
+    del window
+    gc.collect()
+    assert alive() is None
