@@ -1,5 +1,5 @@
-"""ActFormer Lab desktop app (PySide6). Everything that touches Qt lives in this package."""
+"""ActFormer Lab desktop app (PySide6). Everything that touches Qt lives in this package.
 
-from app.main_window import MainWindow, run_app
-
-__all__ = ["MainWindow", "run_app"]
+The window is `app.main_window.MainWindow` (``run_app`` opens it); importing the package
+alone imports nothing else, so light front-ends (``--reset-settings``) stay light.
+"""
