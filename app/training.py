@@ -37,12 +37,10 @@ from PySide6.QtCore import (
     Slot,
 )
 
+from core.run_folder import TRAINING_STATE
+
 if TYPE_CHECKING:  # core.training is imported when a run starts, not with the window
     from core.training import Progress, Trainer, TrainingConfig
-
-# = core.training.TRAINING_STATE, spelled out so that the window imports no training code
-# (tests/test_startup.py checks that they agree)
-TRAINING_STATE = "training_state.safetensors"
 
 
 class TrainingStatus(StrEnum):

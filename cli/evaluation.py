@@ -111,55 +111,17 @@ def _check_writable_folder(folder: Path, what: Path) -> None:
 
 
 def _real_datasets(data: str, persons: int, split: str | None = None):
-    """(train, test) for ``split=None``, else the one split ("train" or "test").
+    """`core.recognition.real_data` with this command line's error."""
+    from core.recognition import real_data
 
-    ``data`` is ``synthetic`` (train seed 0, held-out test seed 1) or a cache folder written
-    by ``main.py prepare`` with a ``train`` and a ``test`` split.
-    """
-    from core.data.cache import read_manifest, resolve_cache_spec
-    from core.data.dataset import load_dataset, synthetic_dataset
-    from core.recognition import synthetic_split
-
-    if data == "synthetic":
-        if split is None:
-            return synthetic_split(persons)
-        return synthetic_dataset(persons, seed=1 if split == "test" else 0)
-    cache = resolve_cache_spec(data)
-    if cache is None:
-        raise EvaluationUsageError(
-            f"unknown dataset {data!r}; expected 'synthetic' or a cache folder written by "
-            "'main.py prepare'"
-        )
-    folder, named = cache
-    if named is not None:
-        raise EvaluationUsageError(
-            f"{data}: give the cache folder alone; its 'train' and 'test' splits are used"
-        )
-    splits = read_manifest(folder)["splits"]
-    wanted = ("train", "test") if split is None else (split,)
-    for name in wanted:
-        if name not in splits:
-            raise EvaluationUsageError(
-                f"{folder}: the cache has no {name!r} split (it has {', '.join(sorted(splits))}); "
-                "prepare it with a held-out split (for BVH: --test-pattern)"
-            )
-    loaded = [load_dataset(f"{folder}:{name}", persons) for name in wanted]
-    return tuple(loaded) if split is None else loaded[0]
+    return real_data(data, persons, split, error=EvaluationUsageError)
 
 
 def _resolve_recognizer(spec: str, persons: int):
-    from core.recognition import default_recognizer_path, load_recognizer
+    """`core.recognition.resolve_recognizer` with this command line's error."""
+    from core.recognition import resolve_recognizer
 
-    if spec == "default":
-        path = default_recognizer_path(persons)
-        if not path.is_file():
-            raise EvaluationUsageError(
-                f"no default recogniser for {persons} person(s): {path} does not exist; train "
-                f"one with 'main.py train-recognizer --data synthetic --persons {persons} "
-                f"--out {path.parent}' or pass --recognizer PATH"
-            )
-        return load_recognizer(path)
-    return load_recognizer(spec)
+    return resolve_recognizer(spec, persons, error=EvaluationUsageError)
 
 
 def cmd_train_recognizer(args: argparse.Namespace) -> int:

@@ -29,13 +29,13 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from core.atomic import write_text_atomic
+from core.run_folder import TRAINING_STATE
 
 EXPERIMENT_FILE = "experiment.json"
 LOCK_FILE = "experiment.lock"
 EVALUATION_FILE = "evaluation.json"
 PARTIAL_EVALUATION_FILE = "evaluation.partial.json"
 MODEL_DESCRIPTION = "model.json"
-TRAINING_STATE = "training_state.safetensors"  # the name core.training writes
 
 # Options of ``train`` that the runner sets itself; a table's flags may not give them.
 RUNNER_OPTIONS = (

@@ -164,6 +164,66 @@ def dataset_hash(dataset: MotionDataset) -> str:
     return h.hexdigest()
 
 
+def resolve_recognizer(
+    spec: str, persons: int, error: type[Exception] = ValueError
+) -> TrainedRecognizer:
+    """``"default"`` (`default_recognizer_path` for ``persons``; ``error`` when it is not
+    there, saying how to make it) or a recogniser ``.safetensors`` path."""
+    if spec == "default":
+        path = default_recognizer_path(persons)
+        if not path.is_file():
+            raise error(
+                f"no default recogniser for {persons} person(s): {path} does not exist; train "
+                f"one with 'main.py train-recognizer --data synthetic --persons {persons} "
+                f"--out {path.parent}' or pass --recognizer PATH"
+            )
+        return load_recognizer(path)
+    return load_recognizer(spec)
+
+
+def real_data(
+    data: str,
+    persons: int,
+    split: str | None = None,
+    clips_per_action: int | None = None,
+    error: type[Exception] = ValueError,
+):
+    """The real clips an evaluation or a recogniser uses: ``(train, test)`` for
+    ``split=None``, else the one split (``"train"`` or ``"test"``).
+
+    ``data`` is ``"synthetic"`` (train seed 0, held-out test seed 1; ``clips_per_action``
+    each, None: the data set's default) or a cache folder written by ``main.py prepare``
+    with a ``train`` and a ``test`` split. ``error`` says what is wrong, naming the folder.
+    """
+    from core.data.cache import read_manifest, resolve_cache_spec
+    from core.data.dataset import load_dataset
+
+    if data == "synthetic":
+        if split is None:
+            return synthetic_split(persons, clips_per_action, clips_per_action)
+        kw = {} if clips_per_action is None else {"clips_per_action": clips_per_action}
+        return synthetic_dataset(persons, seed=1 if split == "test" else 0, **kw)
+    cache = resolve_cache_spec(data)
+    if cache is None:
+        raise error(
+            f"unknown dataset {data!r}; expected 'synthetic' or a cache folder written by "
+            "'main.py prepare'"
+        )
+    folder, named = cache
+    if named is not None:
+        raise error(f"{data}: give the cache folder alone; its 'train' and 'test' splits are used")
+    splits = read_manifest(folder)["splits"]
+    wanted = ("train", "test") if split is None else (split,)
+    for name in wanted:
+        if name not in splits:
+            raise error(
+                f"{folder}: the cache has no {name!r} split (it has {', '.join(sorted(splits))}); "
+                "prepare it with a held-out split (for BVH: --test-pattern)"
+            )
+    loaded = [load_dataset(f"{folder}:{name}", persons) for name in wanted]
+    return tuple(loaded) if split is None else loaded[0]
+
+
 def synthetic_split(
     persons: int,
     train_clips_per_action: int | None = None,

@@ -55,10 +55,10 @@ from core.models.kernels import (
 )
 from core.models.kinds import DEFAULT_KIND, Body, get_kind, kind_of_config, representation_of
 from core.recognition import TrainedRecognizer
+from core.run_folder import TRAINING_STATE
 from core.validation import ValidationScorer, ValidationScores, check_disjoint
 
 LossKind = Literal["hinge", "wgan-gp"]
-TRAINING_STATE = "training_state.safetensors"
 BEST = "best"  # the run folder's sub-folder for the best-scoring sampling weights
 KEEP_BEST = ("fid_w", "accuracy")
 

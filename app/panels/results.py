@@ -106,33 +106,19 @@ def default_inputs(sampler: MotionSampler, settings: EvaluationSettings) -> Eval
     """As ``main.py evaluate --data D --recognizer R`` with the tab's choices (synthetic
     data: ``settings.real_clips`` clips per action); raises ValueError saying what is
     missing or wrong, naming the file."""
-    from core.data.dataset import load_dataset, synthetic_dataset
-    from core.recognition import default_recognizer_path, load_recognizer
+    from core.recognition import (
+        default_recognizer_path,
+        load_recognizer,
+        real_data,
+        resolve_recognizer,
+    )
 
     persons = sampler.persons
-    if settings.recognizer == "default":
-        path = default_recognizer_path(persons)
-        if not path.is_file():
-            raise ValueError(
-                f"no recogniser for {persons}-person motions: {path} does not exist (train "
-                f"one with 'main.py train-recognizer --persons {persons}', or open one)"
-            )
-    else:
-        path = Path(settings.recognizer)
-    if settings.data == "synthetic":
-        real = synthetic_dataset(persons, seed=1, clips_per_action=settings.real_clips)
-        training = synthetic_dataset(persons, seed=0, clips_per_action=settings.real_clips)
-    else:
-        real = load_dataset(f"{settings.data}:test", persons)
-        training = load_dataset(f"{settings.data}:train", persons)
+    recognizer = resolve_recognizer(settings.recognizer, persons)
+    training, real = real_data(settings.data, persons, clips_per_action=settings.real_clips)
     single_path = default_recognizer_path(1)
     single = load_recognizer(single_path) if persons > 1 and single_path.is_file() else None
-    return EvaluationInputs(
-        recognizer=load_recognizer(path),
-        real=real,
-        training=training,
-        single_person_recognizer=single,
-    )
+    return EvaluationInputs(recognizer, real, training, single_person_recognizer=single)
 
 
 def run_evaluation(
