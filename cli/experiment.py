@@ -25,13 +25,12 @@ import subprocess
 import sys
 import threading
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from dataclasses import dataclass
 from pathlib import Path
 
 from core.atomic import write_text_atomic
 from core.experiments import (
-    EVALUATION_FILE,
     LOCK_FILE,
-    PARTIAL_EVALUATION_FILE,
     TRAINING_STATE,
     ExperimentConfigError,
     Row,
@@ -40,7 +39,6 @@ from core.experiments import (
     finished_evaluations,
     load_table,
     lock_holder,
-    run_folder,
     run_state,
     stamp_evaluation,
     table_markdown,
@@ -62,12 +60,14 @@ def add_experiment_subcommand(sub: argparse._SubParsersAction) -> None:
         "experiment", help="train, evaluate and tabulate a paper table from experiments/*.toml"
     )
     actions = e.add_subparsers(dest="experiment_command", metavar="ACTION", required=True)
-    runs_help = f"run folders go under RUNS/<table>/<row>/seed<k> (default {DEFAULT_RUNS})"
+    runs_help = (f"run folders go under RUNS/<data>-<P>p/<model>-<id>/seed<k>, shared by the "
+                 f"tables' rows that train the same thing (default {DEFAULT_RUNS})")  # fmt: skip
     out_help = f"output prefix: OUT.md, OUT.json, OUT.png (default {DEFAULT_TABLES}/<table>)"
 
     r = actions.add_parser("run", help="train and evaluate every unfinished (row, seed), then "
                            "write the table")  # fmt: skip
-    r.add_argument("config", metavar="CONFIG", help="table file (TOML)")
+    r.add_argument("config", metavar="CONFIG", nargs="+",
+                   help="table file(s) (TOML); rows they share are trained once")  # fmt: skip
     r.add_argument("--jobs", type=int, default=1, help="runs at once (default 1)")
     r.add_argument("--threads", type=int, default=1, help="torch threads per run (default 1)")
     r.add_argument("--runs", type=Path, default=DEFAULT_RUNS, help=runs_help)
@@ -75,12 +75,12 @@ def add_experiment_subcommand(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=cmd_run)
 
     s = actions.add_parser("status", help="which rows and seeds are done, running, missing")
-    s.add_argument("config", metavar="CONFIG", help="table file (TOML)")
+    s.add_argument("config", metavar="CONFIG", nargs="+", help="table file(s) (TOML)")
     s.add_argument("--runs", type=Path, default=DEFAULT_RUNS, help=runs_help)
     s.set_defaults(func=cmd_status)
 
     t = actions.add_parser("table", help="write the table from the finished evaluations only")
-    t.add_argument("config", metavar="CONFIG", help="table file (TOML)")
+    t.add_argument("config", metavar="CONFIG", nargs="+", help="table file(s) (TOML)")
     t.add_argument("--runs", type=Path, default=DEFAULT_RUNS, help=runs_help)
     t.add_argument("--out", type=Path, default=None, help=out_help)
     t.set_defaults(func=cmd_table)
@@ -151,16 +151,38 @@ class _Stopped(Exception):
     """The runner is stopping: start no more subprocesses."""
 
 
+@dataclass
+class _Job:
+    """One run folder and every (table, row) that needs it (they train the same thing)."""
+
+    run: Path
+    seed: int
+    users: list[tuple[TableConfig, Row]]
+
+    @property
+    def name(self) -> str:
+        config, row = self.users[0]
+        return f"{row.name}/seed{self.seed}" if len(self.users) == 1 else (
+            f"{config.name}:{row.name}/seed{self.seed} (shared with "
+            + ", ".join(f"{c.name}:{r.name}" for c, r in self.users[1:]) + ")"
+        )  # fmt: skip
+
+
 class TableRunner:
-    """Trains and evaluates a table's unfinished runs, ``jobs`` at a time.
+    """Trains and evaluates the unfinished runs of one or more tables, ``jobs`` at a time.
 
-    ``main`` is the command that runs ``main.py`` (tests may pass another); ``say`` gets
-    one line per event. `run` returns ``{"trained": [...], "evaluated": [...], "skipped":
-    [...], "failed": [...]}`` with ``row/seed<k>`` names."""
+    A run folder that several rows need (the same data, persons, model and flags, in this
+    table or another one given) is trained once and evaluated once per set of evaluation
+    settings. ``main`` is the command that runs ``main.py`` (tests may pass another);
+    ``say`` gets one line per event. `run` returns ``{"trained": [...], "evaluated": [...],
+    "skipped": [...], "failed": [...]}`` with ``row/seed<k>`` names (``table:row/seed<k>``
+    where tables share a run)."""
 
-    def __init__(self, config: TableConfig, runs: Path, jobs: int = 1, threads: int | None = 1,
-                 main: tuple[str, ...] = MAIN_COMMAND, say=print) -> None:  # fmt: skip
-        self.config, self.runs, self.jobs, self.threads = config, Path(runs), jobs, threads
+    def __init__(self, configs: TableConfig | list[TableConfig], runs: Path, jobs: int = 1,
+                 threads: int | None = 1, main: tuple[str, ...] = MAIN_COMMAND,
+                 say=print) -> None:  # fmt: skip
+        self.configs = [configs] if isinstance(configs, TableConfig) else list(configs)
+        self.runs, self.jobs, self.threads = Path(runs), jobs, threads
         self.main, self.say = tuple(main), say
         self.report: dict[str, list[str]] = {"trained": [], "evaluated": [], "skipped": [],
                                              "failed": []}  # fmt: skip
@@ -168,25 +190,42 @@ class TableRunner:
         self._guard = threading.Lock()
         self._stopping = False
 
+    def jobs_to_do(self) -> list[_Job]:
+        """Every run folder of the tables, in table order, with the rows that need it;
+        raises `ExperimentConfigError` for a folder that cannot be used as it is."""
+        found: dict[Path, _Job] = {}
+        for config in self.configs:
+            for state in table_states(self.runs, config):
+                row = config.row(state.row)
+                if state.status == "conflict":
+                    raise ExperimentConfigError(f"{config.path}: {state.detail}")
+                job = found.setdefault(state.path, _Job(state.path, state.seed, []))
+                first, first_row = (job.users or [(config, row)])[0]
+                if first.iterations != config.iterations:
+                    raise ExperimentConfigError(
+                        f"{config.path}: rows.{row.name} trains the same run as "
+                        f"{first.path}: rows.{first_row.name} with another budget "
+                        f"({config.iterations} against {first.iterations} iterations)"
+                    )
+                job.users.append((config, row))
+        return list(found.values())
+
     def run(self) -> dict[str, list[str]]:
-        states = table_states(self.runs, self.config)
-        conflicts = [s.detail for s in states if s.status == "conflict"]
-        if conflicts:
-            raise ExperimentConfigError(f"{self.config.path}: {conflicts[0]}")
         todo = []
-        for state in states:
-            name = f"{state.row}/seed{state.seed}"
-            if state.status == "done":
-                self.report["skipped"].append(name)
-            elif state.status == "running":
-                self.say(f"{name}: another runner is working on it, left alone")
-                self.report["skipped"].append(name)
+        for job in self.jobs_to_do():
+            states = [run_state(self.runs, c, r, job.seed).status for c, r in job.users]
+            if all(status == "done" for status in states):
+                self.report["skipped"].append(job.name)
+            elif "running" in states:
+                self.say(f"{job.name}: another runner is working on it, left alone")
+                self.report["skipped"].append(job.name)
             else:
-                todo.append((self.config.row(state.row), state.seed))
-        done, total = len(states) - len(todo), len(states)
-        self.say(f"{self.config.name}: {done} of {total} runs finished, {len(todo)} to do")
+                todo.append(job)
+        names = ", ".join(c.name for c in self.configs)
+        total = len(todo) + len(self.report["skipped"])
+        self.say(f"{names}: {total - len(todo)} of {total} runs finished, {len(todo)} to do")
         with ThreadPoolExecutor(max_workers=max(1, self.jobs)) as pool:
-            pending = {pool.submit(self._work, row, seed) for row, seed in todo}
+            pending = {pool.submit(self._work, job) for job in todo}
             try:
                 while pending:  # a timed wait, so that signals reach the main thread
                     finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
@@ -230,52 +269,68 @@ class TableRunner:
                 with self._guard:
                     self._children.discard(child)
 
-    def _work(self, row: Row, seed: int) -> None:
-        run = run_folder(self.runs, self.config, row, seed)
-        name = f"{row.name}/seed{seed}"
-        run.mkdir(parents=True, exist_ok=True)
-        if not _take_lock(run):
-            self.say(f"{name}: another runner is working on it, left alone")
-            self.report["skipped"].append(name)
+    def _work(self, job: _Job) -> None:
+        job.run.mkdir(parents=True, exist_ok=True)
+        if not _take_lock(job.run):
+            self.say(f"{job.name}: another runner is working on it, left alone")
+            self.report["skipped"].append(job.name)
             return
         try:
-            self._train_and_evaluate(row, seed, run, name)
+            if self._train(job):
+                self._evaluate(job)
         except _Stopped:
             pass
         finally:
-            (run / LOCK_FILE).unlink(missing_ok=True)
+            (job.run / LOCK_FILE).unlink(missing_ok=True)
 
-    def _train_and_evaluate(self, row: Row, seed: int, run: Path, name: str) -> None:
-        config = self.config
-        state = run_state(self.runs, config, row, seed)
+    def _train(self, job: _Job) -> bool:
+        """Train (or resume) the run to its budget; True when it is there."""
+        config, row = job.users[0]
+        run, name = job.run, job.name
+        state = run_state(self.runs, config, row, job.seed)
         if state.status in ("missing", "partial"):
             resume = state.status == "partial"
             if not resume:  # a run killed before its first checkpoint: start it afresh
                 (run / "metrics.jsonl").unlink(missing_ok=True)
-            write_marker(config, row, seed, run)
+            write_marker(config, row, job.seed, run)
             start = state.iteration if resume else 0
             self.say(f"{name}: training {start} → {config.iterations} iterations"
                      f"{' (resumed)' if resume else ''}; log {run / 'train.log'}")  # fmt: skip
-            argv = config.train_argv(row, seed, run, self.threads, resume=resume)
+            argv = config.train_argv(row, job.seed, run, self.threads, resume=resume)
             code = self._call(argv, run / "train.log")
-            state = run_state(self.runs, config, row, seed)
-            if code != 0 or state.status != "trained":
+            state = run_state(self.runs, config, row, job.seed)
+            if code != 0 or state.status not in ("trained", "done"):
                 self._failed(name, f"training exited with status {code}", run / "train.log")
-                return
+                return False
             self.report["trained"].append(name)
-        if state.status != "trained":
+        if state.status not in ("trained", "done"):
             self._failed(name, f"unexpected state {state.status}", run / "train.log")
-            return
-        (run / PARTIAL_EVALUATION_FILE).unlink(missing_ok=True)
-        self.say(f"{name}: evaluating; log {run / 'evaluate.log'}")
-        argv = config.evaluate_argv(row, run, run / PARTIAL_EVALUATION_FILE, self.threads)
-        code = self._call(argv, run / "evaluate.log")
-        if code != 0 or not (run / PARTIAL_EVALUATION_FILE).is_file():
-            self._failed(name, f"evaluation exited with status {code}", run / "evaluate.log")
-            return
-        stamp_evaluation(config, row, seed, run)
-        self.report["evaluated"].append(name)
-        self.say(f"{name}: done ({run / EVALUATION_FILE})")
+            return False
+        return True
+
+    def _evaluate(self, job: _Job) -> None:
+        """One evaluation per set of evaluation settings the run's rows ask for."""
+        run, evaluated, ran = job.run, set(), False
+        for config, row in job.users:
+            report = config.evaluation_file(row)
+            if report in evaluated or run_state(self.runs, config, row, job.seed).status == "done":
+                evaluated.add(report)
+                continue
+            ran = True
+            partial = run / config.evaluation_file(row, partial=True)
+            partial.unlink(missing_ok=True)
+            self.say(f"{job.name}: evaluating for {config.name}; log {run / 'evaluate.log'}")
+            argv = config.evaluate_argv(row, run, partial, self.threads)
+            code = self._call(argv, run / "evaluate.log")
+            if code != 0 or not partial.is_file():
+                self._failed(job.name, f"evaluation exited with status {code}",
+                             run / "evaluate.log")  # fmt: skip
+                return
+            stamp_evaluation(config, row, job.seed, run)
+            evaluated.add(report)
+            self.say(f"{job.name}: done ({run / report})")
+        if ran:
+            self.report["evaluated"].append(job.name)
 
     def _failed(self, name: str, why: str, log: Path) -> None:
         with self._guard:
@@ -324,18 +379,33 @@ def _raise_on_sigterm(signum, frame):
     raise SystemExit(128 + signum)
 
 
+def _load_all(paths: list[str]) -> list[TableConfig]:
+    configs = [load_checked(path) for path in paths]
+    names = [config.name for config in configs]
+    for index, name in enumerate(names):
+        if names.index(name) != index:
+            raise ExperimentConfigError(
+                f"{configs[index].path}: a table named {name} is given twice"
+            )
+    return configs
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     if args.jobs < 1 or (args.threads is not None and args.threads < 1):
         raise ExperimentConfigError("--jobs and --threads must be ≥ 1")
-    config = load_checked(args.config)
-    check_inputs(config)
-    runner = TableRunner(config, args.runs, args.jobs, args.threads)
+    if args.out is not None and len(args.config) > 1:
+        raise ExperimentConfigError("--out names one table's outputs: give one CONFIG with it")
+    configs = _load_all(args.config)
+    for config in configs:
+        check_inputs(config)
+    runner = TableRunner(configs, args.runs, args.jobs, args.threads)
+    runner.jobs_to_do()  # a folder that cannot be used: refused before anything starts
     previous = signal.signal(signal.SIGTERM, _raise_on_sigterm)  # stop the children too
     try:
         report = runner.run()
     finally:
         signal.signal(signal.SIGTERM, previous)
-    paths = write_table(config, args.runs, args.out)
+    paths = [p for config in configs for p in write_table(config, args.runs, args.out)]
     print(f"trained {len(report['trained'])}, evaluated {len(report['evaluated'])}, "
           f"already finished {len(report['skipped'])}, failed {len(report['failed'])}; "
           f"wrote {', '.join(map(str, paths))}")  # fmt: skip
@@ -343,27 +413,30 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_status(args: argparse.Namespace) -> int:
-    config = load_checked(args.config)
-    states = table_states(args.runs, config)
-    counts: dict[str, int] = {}
-    for state in states:
-        counts[state.status] = counts.get(state.status, 0) + 1
-    summary = ", ".join(f"{n} {status}" for status, n in sorted(counts.items()))
-    print(f"{config.name}: {len(states)} runs ({summary}); budget {config.iterations} "
-          f"iterations; runs under {Path(args.runs) / config.name}")  # fmt: skip
-    width = max(len(row.name) for row in config.rows)
-    for state in states:
-        progress = f"{state.iteration or 0}/{config.iterations}"
-        if not (state.path / TRAINING_STATE).exists():
-            progress = "-"
-        line = f"{state.row:<{width}}  seed {state.seed:<3} {state.status:<9} {progress}"
-        print(line + (f"  {state.detail}" if state.detail else ""))
+    for config in _load_all(args.config):
+        states = table_states(args.runs, config)
+        counts: dict[str, int] = {}
+        for state in states:
+            counts[state.status] = counts.get(state.status, 0) + 1
+        summary = ", ".join(f"{n} {status}" for status, n in sorted(counts.items()))
+        print(f"{config.name}: {len(states)} runs ({summary}); budget {config.iterations} "
+              f"iterations; runs under {args.runs}")  # fmt: skip
+        width = max(len(row.name) for row in config.rows)
+        for state in states:
+            progress = f"{state.iteration or 0}/{config.iterations}"
+            if not (state.path / TRAINING_STATE).exists():
+                progress = "-"
+            line = f"{state.row:<{width}}  seed {state.seed:<3} {state.status:<9} {progress:<11}"
+            where = state.path.relative_to(args.runs).as_posix()
+            print(f"{line} {where}" + (f"  {state.detail}" if state.detail else ""))
     return 0
 
 
 def cmd_table(args: argparse.Namespace) -> int:
-    config = load_checked(args.config)
-    paths = write_table(config, args.runs, args.out)
-    done = sum(len(v) for v in finished_evaluations(args.runs, config).values())
-    print(f"{config.name}: {done} finished evaluation(s); wrote {', '.join(map(str, paths))}")
+    if args.out is not None and len(args.config) > 1:
+        raise ExperimentConfigError("--out names one table's outputs: give one CONFIG with it")
+    for config in _load_all(args.config):
+        paths = write_table(config, args.runs, args.out)
+        done = sum(len(v) for v in finished_evaluations(args.runs, config).values())
+        print(f"{config.name}: {done} finished evaluation(s); wrote {', '.join(map(str, paths))}")
     return 0

@@ -9,10 +9,13 @@ evaluation reports over seeds (`aggregate`: mean, sample standard deviation, n) 
 the table as Markdown (`table_markdown`). It starts no processes: `cli/experiment.py`
 schedules them.
 
-Run folders: ``RUNS/<table>/<row>/seed<k>/`` with the train command's files, plus
-``experiment.json`` (which row and seed, the training hash), ``experiment.lock`` while a
-runner works on it, and ``evaluation.json`` (the evaluate report, stamped with the row's
-hash under ``"experiment"``).
+Run folders are shared between tables: ``RUNS/<data>-<P>p/<model>-<id>/seed<k>/``, where
+``<id>`` hashes what the training depends on (data, persons, model, flags), so that a row
+that two tables hold (the complete model of Tables 1 and 3, of Tables 2, 4 and 5) is trained
+once. A folder holds the train command's files, plus ``experiment.json`` (the training
+settings and hash), ``experiment.lock`` while a runner works on it, and one
+``evaluation-<id>.json`` per set of evaluation settings (the evaluate report, stamped under
+``"experiment"`` with the training and evaluation hashes and the budget).
 """
 
 from __future__ import annotations
@@ -33,8 +36,6 @@ from core.run_folder import TRAINING_STATE
 
 EXPERIMENT_FILE = "experiment.json"
 LOCK_FILE = "experiment.lock"
-EVALUATION_FILE = "evaluation.json"
-PARTIAL_EVALUATION_FILE = "evaluation.partial.json"
 MODEL_DESCRIPTION = "model.json"
 
 # Options of ``train`` that the runner sets itself; a table's flags may not give them.
@@ -168,26 +169,29 @@ class TableConfig:
             argv += ["--threads", str(threads)]
         return argv
 
-    def train_hash(self, row: Row, seed: int) -> str:
-        """What a run folder's training depends on, the budget aside (raising the budget
-        continues a run; changing anything here makes it another run)."""
-        return _digest(
-            {
-                "data": self.data,
-                "persons": self.persons_of(row),
-                "model": row.model,
-                "flags": list(self.train_flags(row)),
-                "seed": seed,
-            }
-        )
+    def training_settings(self, row: Row) -> dict:
+        """What a row's training depends on, the seed and the budget aside (raising the
+        budget continues a run; changing anything here makes it another run)."""
+        return {"data": self.data, "persons": self.persons_of(row), "model": row.model,
+                "flags": list(self.train_flags(row))}  # fmt: skip
 
-    def row_hash(self, row: Row) -> str:
-        """What a row's evaluation reports depend on: training (for every seed), budget and
-        evaluation settings. A report stamped with another hash is out of date."""
+    def train_hash(self, row: Row, seed: int) -> str:
+        """What one run folder's training depends on: the row's settings and the seed."""
+        return _digest({**self.training_settings(row), "seed": seed})
+
+    def run_key(self, row: Row) -> str:
+        """The row's folder under RUNS, ``<data>-<P>p/<model>-<id>``: the same for every
+        table's row that trains the same thing."""
+        data = "synthetic" if self.data == "synthetic" else Path(self.data.split(":")[0]).name
+        slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", data) or "data"
+        return f"{slug}-{self.persons_of(row)}p/{row.model}-{_digest(self.training_settings(row))[:10]}"
+
+    def evaluation_hash(self, row: Row) -> str:
+        """What a run's evaluation report depends on beyond its training: the budget and
+        the evaluation settings."""
         e = self.evaluation
         return _digest(
             {
-                "train": [self.train_hash(row, seed) for seed in self.seeds],
                 "iterations": self.iterations,
                 "recognizer": self.recognizer_of(row),
                 "single_person_recognizer": e.single_person_recognizer,
@@ -195,8 +199,19 @@ class TableConfig:
                 "per_class": e.per_class,
                 "repeats": e.repeats,
                 "evaluation_seed": e.seed,
-                "data": self.data,
-                "persons": self.persons_of(row),
+            }
+        )
+
+    def evaluation_file(self, row: Row, partial: bool = False) -> str:
+        """The report's file name in a run folder (``partial``: while it is written)."""
+        return f"evaluation-{self.evaluation_hash(row)[:12]}{'.partial' if partial else ''}.json"
+
+    def row_hash(self, row: Row) -> str:
+        """What a row's numbers depend on: training (every seed) and evaluation."""
+        return _digest(
+            {
+                "train": [self.train_hash(row, seed) for seed in self.seeds],
+                "evaluation": self.evaluation_hash(row),
             }
         )
 
@@ -401,7 +416,7 @@ def _read_row(fields: _Fields) -> Row:
 
 
 def run_folder(runs: str | os.PathLike, config: TableConfig, row: Row, seed: int) -> Path:
-    return Path(runs) / config.name / row.name / f"seed{seed}"
+    return Path(runs) / config.run_key(row) / f"seed{seed}"
 
 
 @dataclass(frozen=True)
@@ -459,8 +474,8 @@ def trained_iteration(run: Path) -> int | None:
 
 def evaluation_stamp(config: TableConfig, row: Row, seed: int) -> dict:
     """What `stamp_evaluation` adds to a finished run's evaluation report."""
-    return {"table": config.name, "row": row.name, "seed": seed,
-            "row_hash": config.row_hash(row), "iterations": config.iterations}  # fmt: skip
+    return {"train_hash": config.train_hash(row, seed),
+            "evaluation_hash": config.evaluation_hash(row), "iterations": config.iterations}  # fmt: skip
 
 
 def run_state(runs: str | os.PathLike, config: TableConfig, row: Row, seed: int) -> RunState:
@@ -482,12 +497,12 @@ def run_state(runs: str | os.PathLike, config: TableConfig, row: Row, seed: int)
     if iteration is not None and iteration > config.iterations:
         return state(
             "conflict", f"{run} is trained to {iteration} iterations, past the budget of "
-            f"{config.iterations}"
+            f"{config.iterations} (another table trains it further?)"
         )  # fmt: skip
     if lock_holder(run) is not None:
         return state("running")
     if iteration == config.iterations:
-        report = _read_json(run / EVALUATION_FILE)
+        report = _read_json(run / config.evaluation_file(row))
         if report is not None and report.get("experiment") == evaluation_stamp(config, row, seed):
             return state("done")
         return state("trained")
@@ -501,23 +516,24 @@ def table_states(runs: str | os.PathLike, config: TableConfig) -> list[RunState]
 
 
 def write_marker(config: TableConfig, row: Row, seed: int, run: Path) -> None:
-    """``experiment.json``: which row and seed the folder trains, and its training hash."""
-    marker = {"table": config.name, "row": row.name, "seed": seed,
+    """``experiment.json``: what the folder trains (settings, seed, hash, command)."""
+    marker = {**config.training_settings(row), "seed": seed,
               "train_hash": config.train_hash(row, seed),
               "train_argv": config.train_argv(row, seed, run)}  # fmt: skip
     write_text_atomic(run / EXPERIMENT_FILE, json.dumps(marker, indent=2) + "\n")
 
 
 def stamp_evaluation(config: TableConfig, row: Row, seed: int, run: Path) -> Path:
-    """Move ``evaluation.partial.json`` to ``evaluation.json`` with the row's stamp."""
-    partial = run / PARTIAL_EVALUATION_FILE
+    """Move the partial report to ``config.evaluation_file(row)``, stamped."""
+    partial = run / config.evaluation_file(row, partial=True)
     report = _read_json(partial)
     if report is None:
         raise ValueError(f"{partial}: not a JSON evaluation report")
     report["experiment"] = evaluation_stamp(config, row, seed)
-    write_text_atomic(run / EVALUATION_FILE, json.dumps(report, indent=2) + "\n")
+    final = run / config.evaluation_file(row)
+    write_text_atomic(final, json.dumps(report, indent=2) + "\n")
     partial.unlink()
-    return run / EVALUATION_FILE
+    return final
 
 
 def finished_evaluations(
@@ -527,7 +543,7 @@ def finished_evaluations(
     found: dict[str, dict[int, dict]] = {row.name: {} for row in config.rows}
     for state in table_states(runs, config):
         if state.status == "done":
-            report = _read_json(state.path / EVALUATION_FILE)
+            report = _read_json(state.path / config.evaluation_file(config.row(state.row)))
             if report is not None:
                 found[state.row][state.seed] = report
     return found

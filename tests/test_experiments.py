@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 
 from core.experiments import (
-    EVALUATION_FILE,
     ExperimentConfigError,
     aggregate,
     evaluation_stamp,
@@ -209,7 +208,7 @@ def _finished_run(runs: Path, config, row, seed: int, report: dict) -> Path:
     (run / "training_state.safetensors").write_bytes(b"-")
     (run / "model.json").write_text(json.dumps({"iteration": config.iterations}))
     stamped = {**report, "experiment": evaluation_stamp(config, row, seed)}
-    (run / EVALUATION_FILE).write_text(json.dumps(stamped))
+    (run / config.evaluation_file(row)).write_text(json.dumps(stamped))
     return run
 
 
@@ -220,9 +219,9 @@ def test_markdown_of_finished_evaluations(tmp_path):
     _finished_run(runs, config, small, 0, fake_report(0.5, 9.0, fid_a=4.0))
     _finished_run(runs, config, small, 1, fake_report(0.625, 12.5, fid_a=6.0))
     stale = _finished_run(runs, config, other, 0, fake_report(0.1, 50.0))
-    report = json.loads((stale / EVALUATION_FILE).read_text())
-    report["experiment"]["row_hash"] = "0" * 16  # evaluated under other settings: not counted
-    (stale / EVALUATION_FILE).write_text(json.dumps(report))
+    report = json.loads((stale / config.evaluation_file(other)).read_text())
+    report["experiment"]["evaluation_hash"] = "0" * 16  # other settings: not counted
+    (stale / config.evaluation_file(other)).write_text(json.dumps(report))
     found = finished_evaluations(runs, config)
     assert sorted(found["small"]) == [0, 1] and found["other"] == {}
     assert [s.status for s in table_states(runs, config)] == ["done", "done", "trained", "missing"]
@@ -353,14 +352,15 @@ def test_an_interrupted_run_is_resumed_and_a_raised_budget_continues(
     main, calls = fake_main
     config = load_table(write_table(tmp_path))
     runs = tmp_path / "runs"
-    monkeypatch.setenv("FAKE_CRASH", str(Path("other") / "seed1"))
+    crashing = run_folder(runs, config, config.rows[1], 1)
+    monkeypatch.setenv("FAKE_CRASH", str(crashing))
     report = _runner(config, runs, main, jobs=1).run()
     assert report["failed"] == ["other/seed1"] and len(report["evaluated"]) == 3
     state = table_states(runs, config)[-1]
     assert (state.status, state.iteration) == ("partial", 2)
     calls()
     monkeypatch.delenv("FAKE_CRASH")
-    done = {p: t for p, t in _mtimes(runs).items() if "other/seed1" not in p.as_posix()}
+    done = {p: t for p, t in _mtimes(runs).items() if crashing not in p.parents}
     report = _runner(config, runs, main).run()
     assert report["trained"] == report["evaluated"] == ["other/seed1"]
     (train, evaluate) = calls()
@@ -375,16 +375,68 @@ def test_an_interrupted_run_is_resumed_and_a_raised_budget_continues(
     assert len(report["trained"]) == 4 and all(c[-1] == "--resume" for c in trains)
 
 
-def test_a_folder_trained_with_other_settings_is_refused(tmp_path, fake_main):
-    main, _ = fake_main
+def test_other_training_settings_train_another_folder_and_foreign_folders_are_refused(
+    tmp_path, fake_main
+):
+    main, calls = fake_main
     config = load_table(write_table(tmp_path))
     runs = tmp_path / "runs"
     _runner(config, runs, main).run()
-    changed = load_table(write_table(tmp_path, TABLE.replace("sinusoidal", "factored")))
+    calls()
     before = _mtimes(runs)
-    with pytest.raises(ExperimentConfigError, match=r"small/seed0 was trained with other settings"):
+    changed = load_table(write_table(tmp_path, TABLE.replace("sinusoidal", "factored")))
+    small = changed.rows[0]
+    assert run_folder(runs, changed, small, 0) != run_folder(runs, config, config.rows[0], 0)
+    report = _runner(changed, runs, main).run()
+    assert sorted(report["trained"]) == ["small/seed0", "small/seed1"]
+    assert sorted(c[0] for c in calls()) == ["evaluate"] * 2 + ["train"] * 2
+    assert {p: t for p, t in _mtimes(runs).items() if p in before} == before  # untouched
+    # a folder that holds a run the runner did not start, or one trained with a forged hash
+    foreign = run_folder(runs, changed, small, 0)
+    (foreign / "experiment.json").unlink()
+    with pytest.raises(ExperimentConfigError, match=r"holds a run the experiment runner did not"):
         _runner(changed, runs, main).run()
-    assert _mtimes(runs) == before
+    marker = {"train_hash": "0" * 16}
+    (foreign / "experiment.json").write_text(json.dumps(marker))
+    with pytest.raises(ExperimentConfigError, match=r"seed0 was trained with other settings"):
+        _runner(changed, runs, main).run()
+    assert calls() == []
+
+
+SHARING = TABLE.replace('title = "A tiny table"', 'title = "Another table"').replace(
+    'name = "other"\nmodel = "action2motion"', 'name = "third"\nmodel = "csgn"'
+)
+
+
+def test_tables_that_share_a_row_train_it_once_and_evaluate_it_per_setting(tmp_path, fake_main):
+    main, calls = fake_main
+    first = load_table(write_table(tmp_path))
+    same = load_table(write_table(tmp_path, SHARING, "same"))
+    assert first.run_key(first.rows[0]) == same.run_key(same.rows[0])  # "small" in both
+    runs = tmp_path / "runs"
+    report = _runner([first, same], runs, main).run()
+    trains = [c for c in calls() if c[0] == "train"]
+    assert len(trains) == 6  # small ×2 seeds once, other ×2, third ×2
+    assert "tiny:small/seed0 (shared with same:small)" in report["trained"]
+    assert [s.status for c in (first, same) for s in table_states(runs, c)] == ["done"] * 8
+    found = finished_evaluations(runs, same)
+    assert found["small"] == finished_evaluations(runs, first)["small"]  # the same report
+    # other evaluation settings: the shared run is evaluated again, into its own file
+    graded = load_table(write_table(tmp_path, SHARING.replace("per_class = 2", "per_class = 3"),
+                                    "graded"))  # fmt: skip
+    report = _runner([first, graded], runs, main).run()
+    made = [c for c in calls()]
+    assert {c[0] for c in made} == {"evaluate"} and len(made) == 4  # small and third, 2 seeds
+    folder = run_folder(runs, first, first.rows[0], 0)
+    assert sorted(p.name for p in folder.glob("evaluation-*.json")) == sorted(
+        {first.evaluation_file(first.rows[0]), graded.evaluation_file(graded.rows[0])}
+    )
+    # the same run asked for with two budgets is refused before anything runs
+    longer = load_table(write_table(tmp_path, SHARING.replace("iterations = 4", "iterations = 6"),
+                                    "longer"))  # fmt: skip
+    with pytest.raises(ExperimentConfigError, match=r"with another budget \(6 against 4"):
+        _runner([first, longer], runs, main).run()
+    assert calls() == []
 
 
 def test_experiment_commands_report_bad_tables_in_one_line(tmp_path, capsys):
@@ -459,7 +511,9 @@ def test_a_tiny_table_end_to_end_with_an_interruption(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     first = subprocess.Popen(command, env=env, start_new_session=True,
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
-    finished = runs / "tiny" / "small" / "seed0" / EVALUATION_FILE
+    config = load_table(path)
+    small = config.rows[0]
+    finished = run_folder(runs, config, small, 0) / config.evaluation_file(small)
     deadline = time.monotonic() + 240
     while not finished.exists() and first.poll() is None and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -478,3 +532,21 @@ def test_a_tiny_table_end_to_end_with_an_interruption(tmp_path):
     result = subprocess.run(command, env=env, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0 and "trained 0, evaluated 0, already finished 4" in result.stdout
     assert _mtimes(runs) == before
+
+
+def test_several_tables_in_one_command(tmp_path, capsys):
+    import main
+
+    first, same = write_table(tmp_path), write_table(tmp_path, SHARING, "same")
+    runs = str(tmp_path / "runs")
+    assert main.main(["experiment", "status", str(first), str(same), "--runs", runs]) == 0
+    out = capsys.readouterr().out
+    assert "tiny: 4 runs (4 missing)" in out and "same: 4 runs (4 missing)" in out
+    config = load_table(same)
+    assert f"small  seed 1   missing   -           {config.run_key(config.rows[0])}/seed1" in out
+    assert main.main(["experiment", "status", str(first), str(first), "--runs", runs]) == 2
+    assert capsys.readouterr().err.strip() == f"error: {first}: a table named tiny is given twice"
+    out_flag = ["--out", str(tmp_path / "t")]
+    assert main.main(["experiment", "table", str(first), str(same), "--runs", runs, *out_flag]) == 2
+    assert "give one CONFIG with it" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
