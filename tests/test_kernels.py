@@ -1,7 +1,6 @@
 """The fast kernel set against the reference one: values and gradients through the switch."""
 
 import copy
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,7 +30,6 @@ from core.training import Trainer, TrainingConfig
 FP32 = {"atol": 1e-4, "rtol": 1e-4}
 BF16 = {"atol": 0.1, "rtol": 0.1}  # outputs; gradients: relative error of their norm
 BF16_GRAD = 0.1
-GOLDEN = Path(__file__).parent / "data" / "golden_clips_7fcc31b.npz"
 
 
 def _pair(module: torch.nn.Module, **options):
@@ -344,16 +342,24 @@ def test_training_with_fast_kernels_gives_the_reference_losses(tmp_path, loss):
 
 
 @pytest.mark.parametrize("kernels", ["reference", "fast"])
-def test_shipped_models_sample_the_clips_of_7fcc31b(kernels):
+def test_shipped_models_sample_their_golden_clips(kernels):
+    """Today's code samples each shipped model as the commit that recorded its golden clips
+    did (``tests/golden.py``; rerun it for a model that is shipped anew)."""
     from core.sampling import MotionSampler
+    from tests.golden import GOLDEN, SEEDS, weights_sha256
 
     golden = np.load(GOLDEN)
     for persons in (1, 2, 3, 5):
+        recorded = str(golden[f"{persons}p_sha256"])
+        assert weights_sha256(persons) == recorded, (
+            f"the shipped {persons}P model is not the one its golden clips were sampled from: "
+            f"run python -m tests.golden {persons}"
+        )
         sampler = MotionSampler.load_default(persons)
         use_kernels(sampler.generator, kernels)  # the sampler prepares the fast set
         assert kernels_of(sampler.generator) == kernels
         for a, action in enumerate(golden[f"{persons}p_actions"]):
-            for seed in (0, 7):
+            for seed in SEEDS:
                 joints = sampler.sample(str(action), seed).joints[:, ::4]
                 want = golden[f"{persons}p_{a}_{seed}"]
                 assert np.abs(joints - want).max() < 1e-5, (persons, action, seed)
