@@ -588,7 +588,7 @@ def aggregate(config: TableConfig, evaluations: dict[str, dict[int, dict]]) -> d
             "metrics": {m.key: summarise(_metric_values(reports, "generated", m)) for m in metrics},
             "paper": dict(row.paper),
         })  # fmt: skip
-    return {
+    table = {
         "table": config.name,
         "title": config.title,
         "config": config.path.as_posix(),
@@ -602,6 +602,8 @@ def aggregate(config: TableConfig, evaluations: dict[str, dict[int, dict]]) -> d
         "real": {m.key: summarise(_metric_values(every, "real", m)) for m in metrics},
         "rows": rows,
     }
+    table["orderings"] = orderings(table)
+    return table
 
 
 def _cell(summary: dict, digits: int) -> str:
@@ -610,6 +612,76 @@ def _cell(summary: dict, digits: int) -> str:
     if summary["std"] is None:
         return f"{summary['mean']:.{digits}f} (n = 1)"
     return f"{summary['mean']:.{digits}f} ± {summary['std']:.{digits}f}"
+
+
+# the paper's column each of our metrics is compared with, and whether higher is better
+PAPER_COUNTERPART = {
+    "accuracy": ("accuracy", True),
+    "fid_w": ("fid_w", False),
+    "fid_m": ("fid_m", False),
+    "fid_a": ("fid_a_w", False),  # ours is over all samples: the paper's FID^a_w
+}
+
+
+def orderings(table: dict) -> list[dict]:
+    """Every pair of rows (with the same number of persons) that the paper ranks on a
+    metric we measure, and what our seeds say about that ranking: ``holds`` or
+    ``reversed`` when the two means differ by more than the sum of the two sample standard
+    deviations, ``within spread`` when they do not, ``not measured`` below two seeds."""
+    found = []
+    keys = {m["key"] for m in table["metrics"]}
+    for key, (paper_key, higher) in PAPER_COUNTERPART.items():
+        if key not in keys:
+            continue
+        rows = [r for r in table["rows"] if paper_key in r["paper"] or (
+            paper_key == "fid_a_w" and "fid_a" in r["paper"])]  # fmt: skip
+        for i, first in enumerate(rows):
+            for second in rows[i + 1 :]:
+                if first["persons"] != second["persons"]:
+                    continue
+                paper = [
+                    r["paper"].get(paper_key, r["paper"].get("fid_a")) for r in (first, second)
+                ]
+                if paper[0] == paper[1]:
+                    continue
+                better, worse = (
+                    (first, second) if (paper[0] > paper[1]) == higher else (second, first)
+                )
+                a, b = better["metrics"][key], worse["metrics"][key]
+                if a["n"] < 2 or b["n"] < 2:
+                    verdict = "not measured"
+                else:
+                    gap = (a["mean"] - b["mean"]) * (1 if higher else -1)
+                    if abs(gap) <= a["std"] + b["std"]:
+                        verdict = "within spread"
+                    else:
+                        verdict = "holds" if gap > 0 else "reversed"
+                found.append({"metric": key, "better": better["name"], "worse": worse["name"],
+                              "verdict": verdict})  # fmt: skip
+    return found
+
+
+def _orderings_markdown(table: dict) -> list[str]:
+    found = orderings(table)
+    if not found:
+        return []
+    labels = {row["name"]: row["label"] for row in table["rows"]}
+    names = {m["key"]: m["label"] for m in table["metrics"]}
+    lines = [
+        "The paper's orderings, pair by pair: *holds* / *reversed* where our two means differ",
+        "by more than the sum of their sample standard deviations, *within spread* where not.",
+        "",
+        "| metric | the paper ranks better | than | here |",
+        "|---|---|---|---|",
+    ]
+    for o in found:
+        lines.append(f"| {names[o['metric']]} | {labels[o['better']]} | {labels[o['worse']]} | "
+                     f"{o['verdict']} |")  # fmt: skip
+    counts = {v: sum(o["verdict"] == v for o in found) for v in
+              ("holds", "reversed", "within spread", "not measured")}  # fmt: skip
+    lines += ["", "Of " + f"{len(found)} pairs: " + ", ".join(
+        f"{n} {v}" for v, n in counts.items() if n) + ".", ""]  # fmt: skip
+    return lines
 
 
 def table_markdown(table: dict) -> str:
@@ -649,4 +721,5 @@ def table_markdown(table: dict) -> str:
     lines.append("")
     if missing:
         lines += [f"Not yet measured in this repository: {', '.join(missing)}.", ""]
+    lines += _orderings_markdown(table)
     return "\n".join(lines)

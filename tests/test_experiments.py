@@ -550,3 +550,34 @@ def test_several_tables_in_one_command(tmp_path, capsys):
     assert main.main(["experiment", "table", str(first), str(same), "--runs", runs, *out_flag]) == 2
     assert "give one CONFIG with it" in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()
+
+
+ORDERED = TABLE.replace(
+    "paper = { accuracy = 42.01, fid_w = 3.57 }", "paper = { accuracy = 40, fid_w = 5, fid_m = 20 }"
+).replace(
+    'name = "other"\nmodel = "action2motion"',
+    'name = "other"\nmodel = "action2motion"\npaper = { accuracy = 30, fid_w = 8, fid_m = 10 }\n\n'
+    '[[rows]]\nname = "third"\nmodel = "csgn"\npaper = { accuracy = 35 }',
+)
+
+
+def test_the_papers_orderings_are_read_against_the_seed_spread(tmp_path):
+    config = load_table(write_table(tmp_path, ORDERED))
+    evaluations = {
+        "small": {0: fake_report(0.50, 4.0), 1: fake_report(0.52, 4.2)},
+        "other": {0: fake_report(0.49, 6.0), 1: fake_report(0.53, 6.2)},
+        "third": {0: fake_report(0.9, 1.0)},  # one seed: no verdict
+    }
+    table = aggregate(config, evaluations)
+    verdicts = {(o["metric"], o["better"], o["worse"]): o["verdict"] for o in table["orderings"]}
+    # accuracy 51 ± 1.4 against 51 ± 2.8: the paper's 40 > 30 is within the spread
+    assert verdicts == {
+        ("accuracy", "small", "other"): "within spread",
+        ("accuracy", "small", "third"): "not measured",
+        ("accuracy", "third", "other"): "not measured",
+        ("fid_w", "small", "other"): "holds",  # 4.1 ± 0.14 against 6.1 ± 0.14
+        ("fid_m", "other", "small"): "reversed",  # the paper's 10 < 20; ours 12.2 > 8.2
+    }
+    text = table_markdown(table)
+    assert "| FID_m ↓ | other | Small model | reversed |" in text
+    assert "Of 5 pairs: 1 holds, 1 reversed, 1 within spread, 2 not measured." in text
