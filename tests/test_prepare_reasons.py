@@ -70,3 +70,20 @@ def test_a_bvh_folder_with_no_usable_clip_says_why(tmp_path):
     assert load_bvh(source / "unlabelled.bvh").num_frames == m.num_frames
     with pytest.raises(PrepareError, match=r"its one file was skipped: unlabelled\.bvh: no label"):
         prepare("bvh", source, tmp_path / "cache", progress=False)
+
+
+def test_missing_parent_folders_are_made_and_only_when_something_is_written(tmp_path):
+    source = tmp_path / "ntu"
+    source.mkdir()
+    write_skeleton(source / "S001C001P001R001A001.skeleton", bodies=1)
+    (source / "S001C001P002R001A002.skeleton").write_text("0\n")  # skipped
+    out = tmp_path / "runs" / "data" / "cache"
+    with pytest.raises(PrepareError):  # nothing to prepare: nothing made
+        prepare("ntu120", source, out, persons=2, progress=False)
+    assert not (tmp_path / "runs").exists()
+    result = prepare("ntu120", source, out, persons=1, progress=False)
+    assert result.out == out and (out / "manifest.json").is_file()
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(ValueError, match=rf"{blocker / 'a' / 'cache'}: {blocker} is not a folder"):
+        prepare("ntu120", source, blocker / "a" / "cache", persons=1, progress=False)

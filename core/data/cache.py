@@ -96,13 +96,17 @@ def recover_interrupted_swap(out: str | os.PathLike) -> bool:
 
 
 def check_output_folder(out: str | os.PathLike) -> None:
-    """Refuse to replace a folder that is neither empty nor a cache (it would be deleted)."""
+    """Refuse to replace a folder that is neither empty nor a cache (it would be deleted),
+    and an output whose missing parent folders cannot be made (the writer makes them)."""
     out = Path(out)
     parent = out.parent if str(out.parent) else Path(".")
-    if not parent.is_dir():
-        raise CacheError(f"{out}: output folder's parent {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise CacheError(f"{out}: folder {parent} is not writable")
+    existing = parent
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise CacheError(f"{out}: {existing} is not a folder")
+    if not os.access(existing, os.W_OK):
+        raise CacheError(f"{out}: folder {existing} is not writable")
     if out.exists():
         if not out.is_dir():
             raise CacheError(f"{out}: exists and is not a folder")
@@ -186,6 +190,7 @@ class CacheWriter:
         recover_interrupted_swap(self.out)
         check_output_folder(self.out)
         parent = self.out.parent if str(self.out.parent) else Path(".")
+        parent.mkdir(parents=True, exist_ok=True)
         self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.tmp-", dir=parent))
         return self
 
