@@ -24,6 +24,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,9 +37,11 @@ from core.experiments import (
     Row,
     TableConfig,
     aggregate,
+    finished_costs,
     finished_evaluations,
     load_table,
     lock_holder,
+    record_cost,
     run_state,
     stamp_evaluation,
     table_markdown,
@@ -252,6 +255,8 @@ class TableRunner:
                 child.kill()
 
     def _call(self, argv: list[str], log: Path) -> int:
+        """Run ``main.py argv`` with its output in ``log``; its wall and CPU time go into
+        ``costs.jsonl`` beside the log. Returns its exit status."""
         env = dict(os.environ, TQDM_MININTERVAL="30")  # a progress line per 30 s in the log
         with open(log, "a", encoding="utf-8") as stream:
             stream.write(f"$ main.py {shlex.join(argv)}\n")
@@ -263,11 +268,14 @@ class TableRunner:
                                          stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                          env=env)  # fmt: skip
                 self._children.add(child)
+            started = time.perf_counter()
             try:
-                return child.wait()
+                code, cpu = _wait_with_usage(child)
             finally:
                 with self._guard:
                     self._children.discard(child)
+        record_cost(log.parent, argv, time.perf_counter() - started, cpu, code, _cpu_model())
+        return code
 
     def _work(self, job: _Job) -> None:
         job.run.mkdir(parents=True, exist_ok=True)
@@ -340,6 +348,28 @@ class TableRunner:
         self.say(f"{name}: FAILED, {why}; see {log}")
 
 
+def _wait_with_usage(child: subprocess.Popen) -> tuple[int, float | None]:
+    """Wait for ``child``: its exit status and the CPU seconds (user + system) it and its
+    own children used (None where another thread reaped it first)."""
+    try:
+        _, status, usage = os.wait4(child.pid, 0)
+    except ChildProcessError:
+        return child.wait(), None
+    child.returncode = os.waitstatus_to_exitcode(status)
+    return child.returncode, usage.ru_utime + usage.ru_stime
+
+
+_CPU_MODEL: list[str] = []
+
+
+def _cpu_model() -> str:
+    if not _CPU_MODEL:
+        from core.hardware import cpu_capabilities
+
+        _CPU_MODEL.append(cpu_capabilities().model)
+    return _CPU_MODEL[0]
+
+
 def _take_lock(run: Path) -> bool:
     """Create ``run/experiment.lock`` with this process's pid; False when a live process
     holds it (a lock left by a dead one is taken over)."""
@@ -367,7 +397,7 @@ def write_table(config: TableConfig, runs: Path, out: Path | None) -> tuple[Path
 
     out = out if out is not None else DEFAULT_TABLES / config.name
     out.parent.mkdir(parents=True, exist_ok=True)
-    table = aggregate(config, finished_evaluations(runs, config))
+    table = aggregate(config, finished_evaluations(runs, config), finished_costs(runs, config))
     paths = (out.with_suffix(".md"), out.with_suffix(".json"), out.with_suffix(".png"))
     write_text_atomic(paths[0], table_markdown(table))
     write_text_atomic(paths[1], json.dumps(table, indent=2) + "\n")

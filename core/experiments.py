@@ -36,6 +36,7 @@ from core.run_folder import TRAINING_STATE
 
 EXPERIMENT_FILE = "experiment.json"
 LOCK_FILE = "experiment.lock"
+COSTS_FILE = "costs.jsonl"  # one line per train / evaluate subprocess: wall and CPU time
 MODEL_DESCRIPTION = "model.json"
 
 # Options of ``train`` that the runner sets itself; a table's flags may not give them.
@@ -472,6 +473,36 @@ def trained_iteration(run: Path) -> int | None:
     return iteration if isinstance(iteration, int) else None
 
 
+def record_cost(run: Path, argv: list[str], wall_s: float, cpu_s: float | None, code: int,
+                cpu_model: str) -> None:  # fmt: skip
+    """Append one subprocess's cost to ``run/costs.jsonl``."""
+    line = {"command": argv[0], "argv": argv, "exit_status": code, "wall_s": round(wall_s, 3),
+            "cpu_s": None if cpu_s is None else round(cpu_s, 3), "cpu": cpu_model}  # fmt: skip
+    with open(run / COSTS_FILE, "a", encoding="utf-8") as stream:
+        stream.write(json.dumps(line) + "\n")
+
+
+def run_costs(run: Path) -> dict[str, float] | None:
+    """CPU seconds the run's ``train`` and ``evaluate`` subprocesses used (every attempt,
+    interrupted ones included), their wall time, and the CPU's model name; None when the
+    runner recorded none."""
+    try:
+        lines = (run / COSTS_FILE).read_text(encoding="utf-8").splitlines()
+    except OSError:
+        return None
+    totals: dict = {"train_cpu_s": 0.0, "evaluate_cpu_s": 0.0, "wall_s": 0.0, "cpu": ""}
+    for line in lines:
+        try:
+            cost = json.loads(line)
+        except ValueError:
+            continue  # a torn last line
+        if isinstance(cost, dict) and cost.get("command") in ("train", "evaluate"):
+            totals[f"{cost['command']}_cpu_s"] += float(cost.get("cpu_s") or 0.0)
+            totals["wall_s"] += float(cost.get("wall_s") or 0.0)
+            totals["cpu"] = str(cost.get("cpu") or totals["cpu"])
+    return totals
+
+
 def evaluation_stamp(config: TableConfig, row: Row, seed: int) -> dict:
     """What `stamp_evaluation` adds to a finished run's evaluation report."""
     return {"train_hash": config.train_hash(row, seed),
@@ -549,6 +580,16 @@ def finished_evaluations(
     return found
 
 
+def finished_costs(runs: str | os.PathLike, config: TableConfig) -> dict[str, dict[int, dict]]:
+    """`run_costs` of the table's finished runs that have them: row → seed → costs."""
+    found: dict[str, dict[int, dict]] = {row.name: {} for row in config.rows}
+    for state in table_states(runs, config):
+        costs = run_costs(state.path) if state.status == "done" else None
+        if costs is not None:
+            found[state.row][state.seed] = costs
+    return found
+
+
 # --- aggregation and rendering --------------------------------------------------------
 
 
@@ -567,9 +608,15 @@ def _metric_values(reports: list[dict], section: str, metric: Metric) -> list[fl
     return [float(v) for v in values if v is not None]
 
 
-def aggregate(config: TableConfig, evaluations: dict[str, dict[int, dict]]) -> dict:
+def aggregate(
+    config: TableConfig,
+    evaluations: dict[str, dict[int, dict]],
+    costs: dict[str, dict[int, dict]] | None = None,
+) -> dict:
     """The table as JSON: per row, each metric's mean / std / n over the finished seeds,
-    the paper's numbers, and the real reference row (over every finished report)."""
+    the paper's numbers, what the finished runs cost (``costs``: `finished_costs`), and
+    the real reference row (over every finished report)."""
+    costs = costs or {}
     every = [r for row in config.rows for _, r in sorted(evaluations.get(row.name, {}).items())]
     metrics = [m for m in METRICS if m.key != "fid_a" or any(
         r["generated"].get("fid_a") is not None for r in every)]  # fmt: skip
@@ -587,6 +634,7 @@ def aggregate(config: TableConfig, evaluations: dict[str, dict[int, dict]]) -> d
             "seeds": sorted(done),
             "metrics": {m.key: summarise(_metric_values(reports, "generated", m)) for m in metrics},
             "paper": dict(row.paper),
+            "cost": _cost_summary(list(costs.get(row.name, {}).values())),
         })  # fmt: skip
     table = {
         "table": config.name,
@@ -602,8 +650,20 @@ def aggregate(config: TableConfig, evaluations: dict[str, dict[int, dict]]) -> d
         "real": {m.key: summarise(_metric_values(every, "real", m)) for m in metrics},
         "rows": rows,
     }
+    table["cost"] = _cost_summary([c for row in costs.values() for c in row.values()])
+    table["cost"]["finished_runs"] = sum(len(r["seeds"]) for r in rows)
     table["orderings"] = orderings(table)
     return table
+
+
+def _cost_summary(costs: list[dict]) -> dict:
+    """CPU hours of training and of evaluation summed over runs, and how many had costs."""
+    return {
+        "train_cpu_h": math.fsum(c["train_cpu_s"] for c in costs) / 3600,
+        "evaluate_cpu_h": math.fsum(c["evaluate_cpu_s"] for c in costs) / 3600,
+        "recorded_runs": len(costs),
+        "cpus": sorted({c["cpu"] for c in costs if c["cpu"]}),
+    }
 
 
 def _cell(summary: dict, digits: int) -> str:
@@ -721,5 +781,14 @@ def table_markdown(table: dict) -> str:
     lines.append("")
     if missing:
         lines += [f"Not yet measured in this repository: {', '.join(missing)}.", ""]
+    cost = table.get("cost")
+    if cost and cost["recorded_runs"]:
+        lines += [
+            f"What the finished runs cost: training {cost['train_cpu_h']:.2f} CPU-hours, "
+            f"evaluation {cost['evaluate_cpu_h']:.2f} CPU-hours, recorded for "
+            f"{cost['recorded_runs']} of {cost['finished_runs']} finished runs (a run another "
+            f"table shares is counted in each), on {', '.join(cost['cpus']) or 'an unnamed CPU'}.",
+            "",
+        ]
     lines += _orderings_markdown(table)
     return "\n".join(lines)

@@ -22,8 +22,10 @@ from core.experiments import (
     ExperimentConfigError,
     aggregate,
     evaluation_stamp,
+    finished_costs,
     finished_evaluations,
     load_table,
+    run_costs,
     run_folder,
     summarise,
     table_markdown,
@@ -334,6 +336,20 @@ def test_runner_trains_and_evaluates_then_retrains_nothing(tmp_path, fake_main):
     assert [s.status for s in table_states(runs, config)] == ["done"] * 4
     assert sorted(c[0] for c in calls()) == ["evaluate"] * 4 + ["train"] * 4
     assert not list(runs.rglob("experiment.lock")) and not list(runs.rglob("*.partial.json"))
+    # each subprocess's cost is recorded beside its log, and the table sums them
+    run = run_folder(runs, config, config.rows[0], 0)
+    costs = [json.loads(line) for line in (run / "costs.jsonl").read_text().splitlines()]
+    assert [c["command"] for c in costs] == ["train", "evaluate"]
+    assert all(c["exit_status"] == 0 and c["cpu_s"] > 0 and c["wall_s"] >= c["cpu_s"] / 4
+               for c in costs)  # fmt: skip
+    assert run_costs(run)["train_cpu_s"] == pytest.approx(costs[0]["cpu_s"])
+    table = aggregate(config, finished_evaluations(runs, config), finished_costs(runs, config))
+    every = [run_costs(s.path) for s in table_states(runs, config)]
+    assert table["cost"]["recorded_runs"] == table["cost"]["finished_runs"] == 4
+    assert table["cost"]["train_cpu_h"] == pytest.approx(
+        sum(c["train_cpu_s"] for c in every) / 3600
+    )
+    assert "What the finished runs cost: training" in table_markdown(table)
     before = _mtimes(runs)
     again = _runner(config, runs, main).run()
     assert again["trained"] == again["evaluated"] == []
