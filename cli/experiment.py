@@ -278,6 +278,9 @@ class TableRunner:
         return code
 
     def _work(self, job: _Job) -> None:
+        with self._guard:
+            if self._stopping:  # queued before the stop: start nothing, say nothing
+                return
         job.run.mkdir(parents=True, exist_ok=True)
         if not _take_lock(job.run):
             self.say(f"{job.name}: another runner is working on it, left alone")
