@@ -482,7 +482,7 @@ def record_cost(run: Path, argv: list[str], wall_s: float, cpu_s: float | None, 
         stream.write(json.dumps(line) + "\n")
 
 
-def run_costs(run: Path) -> dict[str, float] | None:
+def run_costs(run: Path) -> dict | None:
     """CPU seconds the run's ``train`` and ``evaluate`` subprocesses used (every attempt,
     interrupted ones included), their wall time, and the CPU's model name; None when the
     runner recorded none."""
@@ -722,7 +722,7 @@ def orderings(table: dict) -> list[dict]:
 
 
 def _orderings_markdown(table: dict) -> list[str]:
-    found = orderings(table)
+    found = table["orderings"] if "orderings" in table else orderings(table)
     if not found:
         return []
     labels = {row["name"]: row["label"] for row in table["rows"]}
