@@ -347,7 +347,8 @@ def _add_train_arguments(t: argparse.ArgumentParser) -> None:
     quality.add_argument("--eval-per-class", type=int, default=20, metavar="K",
                          help="generated samples per class for each score (fixed latents)")  # fmt: skip
     quality.add_argument("--eval-raw", action="store_true",
-                         help="with a weight average, also score the raw weights (raw_val_*)")  # fmt: skip
+                         help="with a weight average, also score the raw weights (raw_val_*); "
+                         "--keep-best then keeps whichever set scores better")  # fmt: skip
     quality.add_argument("--keep-best", choices=KEEP_BEST, default=None,
                          help="keep the best-scoring weights in best/model.safetensors")  # fmt: skip
     quality.add_argument("--recognizer", default="default",

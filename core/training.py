@@ -66,10 +66,13 @@ KEEP_BEST = ("fid_w", "accuracy")
 # What `Trainer.resume` reads besides the training state: ``best/best.json`` and the
 # ``iteration`` of each ``metrics.jsonl`` line.
 _SCORE = schema.Number(finite=False)
+_KEPT_SCORES = schema.Object(
+    {"val_accuracy": schema.Field(_SCORE), "val_fid_w": schema.Field(_SCORE)}
+)
 BEST_SPEC = schema.Object({
     "keep_best": schema.Field(schema.Str(32)),
-    "scores": schema.Field(schema.Object({
-        "val_accuracy": schema.Field(_SCORE), "val_fid_w": schema.Field(_SCORE)})),
+    "scores": schema.Field(_KEPT_SCORES),
+    "kept": schema.Field(_KEPT_SCORES, required=False),  # the scores of the weights kept
 })  # fmt: skip
 LOG_LINE_SPEC = schema.Object({"iteration": schema.Field(schema.Int(0, 1 << 62))})
 
@@ -603,29 +606,40 @@ class Trainer:
         sampling = self.sampling_generator()
         scores = self.scorer.score(sampling, self.iteration)
         row = scores.to_dict()
+        # (scores, weights, what they are): the candidates for best/
+        candidates = [(scores, sampling, "average" if self.average is not None else "raw")]
         if self.average is not None and self.config.eval_raw:
-            raw = self.scorer.score(self.generator, self.iteration).to_dict()
-            row.update({f"raw_{k}": v for k, v in raw.items() if k != "iteration"})
+            raw = self.scorer.score(self.generator, self.iteration)
+            row.update({f"raw_{k}": v for k, v in raw.to_dict().items() if k != "iteration"})
+            candidates.append((raw, self.generator, "raw"))
         row["eval_seconds"] = round(time.perf_counter() - start, 3)
-        if self.config.keep_best and self._is_best(scores):
-            self._save_best(row, sampling)
+        if self.config.keep_best:
+            better = max(candidates, key=lambda c: self._rank(c[0].to_dict()))  # the first on ties
+            if self.best is None or self._rank(better[0].to_dict()) > self._rank(self.best):
+                self._save_best(row, *better)
         return row
 
-    def _is_best(self, scores: ValidationScores) -> bool:
-        if self.best is None:
-            return True
+    def _rank(self, scores: dict) -> tuple[float, ...]:
+        """Higher is better, by ``keep_best`` (accuracy: ties broken by the lower FID_w)."""
         if self.config.keep_best == "accuracy":
-            key = (scores.accuracy, -scores.fid_w)
-            return key > (self.best["val_accuracy"], -self.best["val_fid_w"])
-        return scores.fid_w < self.best["val_fid_w"]
+            return (scores["val_accuracy"], -scores["val_fid_w"])
+        return (-scores["val_fid_w"],)
 
-    def _save_best(self, row: dict, sampling: torch.nn.Module) -> None:
+    def _save_best(
+        self, row: dict, scores: ValidationScores, weights: torch.nn.Module, which: str
+    ) -> None:
+        """best/: ``weights`` (the sampling weights or, scored with ``eval_raw``, the raw
+        ones, whichever scored better) with ``best.json``: the iteration, the whole row,
+        and which weights were kept with their scores."""
         folder = self.out_dir / BEST
         folder.mkdir(parents=True, exist_ok=True)
-        info = {**self.run_info().to_dict(), "iteration": self.iteration, "scores": row}
-        save_model(folder / "model", sampling, info)
-        self.best = row
-        best = {"iteration": self.iteration, "keep_best": self.config.keep_best, "scores": row}
+        kept = scores.to_dict()
+        info = {**self.run_info().to_dict(), "iteration": self.iteration, "weights": which,
+                "scores": row}  # fmt: skip
+        save_model(folder / "model", weights, info)
+        self.best = kept
+        best = {"iteration": self.iteration, "keep_best": self.config.keep_best, "weights": which,
+                "kept": kept, "scores": row}  # fmt: skip
         write_text_atomic(folder / "best.json", json.dumps(best, indent=2) + "\n")
 
     def save(self) -> None:
@@ -730,7 +744,7 @@ class Trainer:
                 BEST_SPEC, str(best), CheckpointError,
             )  # fmt: skip
             if kept["keep_best"] == self.config.keep_best:
-                self.best = kept["scores"]
+                self.best = kept.get("kept", kept["scores"])
         self._truncate_log()
 
     def _truncate_log(self) -> None:

@@ -13,7 +13,7 @@ from core.checkpoint import load_model_files
 from core.data.dataset import synthetic_dataset
 from core.recognition import default_recognizer_path, load_recognizer
 from core.training import BEST, Trainer, TrainingConfig
-from core.validation import ValidationError, validation_for
+from core.validation import ValidationError, ValidationScores, validation_for
 from main import main
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -86,19 +86,49 @@ def synthetic_run_data():
 
 def test_scores_are_logged_and_the_best_weights_kept(tmp_path, synthetic_run_data):
     training, validation = synthetic_run_data
-    trainer = make_trainer(tmp_path, iterations=4, dataset=training, validation=validation,
+    trainer = make_trainer(tmp_path, iterations=6, dataset=training, validation=validation,
                            eval_every=2, eval_per_class=2, keep_best="fid_w", eval_raw=True)  # fmt: skip
     events = [e for e in trainer.steps() if e.validation is not None]
-    assert [e.iteration for e in events] == [2, 4]
+    assert [e.iteration for e in events] == [2, 4, 6]
     rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
     scored = [r for r in rows if "val_fid_w" in r]
-    assert [r["iteration"] for r in scored] == [2, 4]
+    assert [r["iteration"] for r in scored] == [2, 4, 6]
     assert all("raw_val_fid_w" in r and r["eval_seconds"] >= 0 for r in scored)
-    best = min(scored, key=lambda r: r["val_fid_w"])
+    # best/ holds whichever weight set scored the lowest FID_w at any score, average or raw
+    candidates = [(r["val_fid_w"], r["iteration"], "average") for r in scored]
+    candidates += [(r["raw_val_fid_w"], r["iteration"], "raw") for r in scored]
+    fid_w, iteration, which = min(candidates, key=lambda c: c[0])
     kept = json.loads((tmp_path / BEST / "best.json").read_text())
-    assert kept["iteration"] == best["iteration"] and kept["scores"] == best
+    assert (kept["iteration"], kept["weights"], kept["kept"]["val_fid_w"]) == (
+        iteration,
+        which,
+        fid_w,
+    )
+    assert kept["scores"] == next(r for r in scored if r["iteration"] == iteration)
     _, info = load_model_files(tmp_path / BEST / "model.safetensors")
-    assert info["iteration"] == best["iteration"]
+    assert (info["iteration"], info["weights"]) == (iteration, which)
+    # a resumed run compares new scores with the kept ones, not the average's row
+    resumed = make_trainer(tmp_path, iterations=6, dataset=training, validation=validation,
+                           eval_every=2, eval_per_class=2, keep_best="fid_w", eval_raw=True)  # fmt: skip
+    resumed.resume()
+    assert resumed.best == kept["kept"]
+
+
+def test_the_raw_weights_are_kept_when_they_score_better(tmp_path, synthetic_run_data):
+    training, validation = synthetic_run_data
+    trainer = make_trainer(tmp_path, iterations=2, dataset=training, validation=validation,
+                           eval_every=2, eval_per_class=2, keep_best="fid_w", eval_raw=True)  # fmt: skip
+    for _ in trainer.steps():
+        pass
+    scores = iter([ValidationScores(2, 0.5, 9.0, 9.0), ValidationScores(2, 0.4, 3.0, 9.0)])
+    trainer.scorer.score = lambda generator, iteration: next(scores)  # average, then raw
+    trainer.best = None
+    trainer.validate()
+    kept = json.loads((tmp_path / BEST / "best.json").read_text())
+    assert kept["weights"] == "raw" and kept["kept"]["val_fid_w"] == 3.0
+    weights, _ = load_model_files(tmp_path / BEST / "model.safetensors")
+    for key, value in trainer.generator.state_dict().items():
+        assert torch.equal(weights[key], value), key
 
 
 def test_scoring_does_not_change_the_training(tmp_path, synthetic_run_data):
