@@ -730,6 +730,7 @@ class Trainer:
                 f"{path}: the training state does not fit this run ({one_line(exc)})"
             ) from None
         self.iteration = int(meta["iteration"])
+        self._apply_learning_rate(path)
         if self.average is not None:
             if "average" in state:
                 self.average.load_state_dict(state["average"])
@@ -746,6 +747,20 @@ class Trainer:
             if kept["keep_best"] == self.config.keep_best:
                 self.best = kept.get("kept", kept["scores"])
         self._truncate_log()
+
+    def _apply_learning_rate(self, path: Path) -> None:
+        """Loading an optimiser's state brings back the learning rate it was saved with; the
+        run's configured one wins (a resumed run may continue at another rate), said once."""
+        for name, opt in (("generator", self.g_opt), ("discriminator", self.d_opt)):
+            if opt is None:
+                continue
+            saved = {group["lr"] for group in opt.param_groups}
+            for group in opt.param_groups:
+                group["lr"] = self.config.lr
+            if saved != {self.config.lr} and self.rank == 0:
+                before = ", ".join(f"{lr:g}" for lr in sorted(saved))
+                print(f"{path}: {name} learning rate {before} → {self.config.lr:g} from "
+                      f"iteration {self.iteration + 1}")  # fmt: skip
 
     def _truncate_log(self) -> None:
         """Drop log lines written after the checkpoint being resumed from."""

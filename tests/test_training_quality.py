@@ -173,3 +173,16 @@ def test_command_line_eval_flags(tmp_path, capsys):
     )
     run = json.loads((tmp_path / "r2" / "run.json").read_text())["training"]
     assert run["ema_decay"] == 0.0 and run["eval_every"] == 0
+
+
+def test_a_resumed_run_takes_its_configured_learning_rate(tmp_path, capsys):
+    make_trainer(tmp_path, iterations=2).run()
+    same = make_trainer(tmp_path, iterations=3)
+    same.resume()
+    assert "learning rate" not in capsys.readouterr().out
+    slower = make_trainer(tmp_path, iterations=3, lr=5e-5)
+    slower.resume()  # the optimisers' saved states hold 2e-4
+    assert {g["lr"] for opt in (slower.g_opt, slower.d_opt) for g in opt.param_groups} == {5e-5}
+    out = capsys.readouterr().out
+    assert "generator learning rate 0.0002 → 5e-05 from iteration 3" in out
+    assert "discriminator learning rate 0.0002 → 5e-05 from iteration 3" in out
