@@ -214,7 +214,7 @@ class TableRunner:
         return list(found.values())
 
     def run(self) -> dict[str, list[str]]:
-        todo = []
+        todo, elsewhere = [], 0
         for job in self.jobs_to_do():
             states = [run_state(self.runs, c, r, job.seed).status for c, r in job.users]
             if all(status == "done" for status in states):
@@ -222,11 +222,14 @@ class TableRunner:
             elif "running" in states:
                 self.say(f"{job.name}: another runner is working on it, left alone")
                 self.report["skipped"].append(job.name)
+                elsewhere += 1
             else:
                 todo.append(job)
         names = ", ".join(c.name for c in self.configs)
         total = len(todo) + len(self.report["skipped"])
-        self.say(f"{names}: {total - len(todo)} of {total} runs finished, {len(todo)} to do")
+        running = f", {elsewhere} running in another runner" if elsewhere else ""
+        self.say(f"{names}: {total - len(todo) - elsewhere} of {total} runs finished"
+                 f"{running}, {len(todo)} to do")  # fmt: skip
         with ThreadPoolExecutor(max_workers=max(1, self.jobs)) as pool:
             pending = {pool.submit(self._work, job) for job in todo}
             try:
