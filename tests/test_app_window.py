@@ -436,12 +436,22 @@ def frame(i: int) -> Callable[[MainWindow], None]:
     return lambda window: window.state.set_frame(i)
 
 
-def push_seen_from_above(window: MainWindow) -> None:
-    """Frame 50 of "push" (the roots wander most) from the top: trails and ghosts show."""
-    pick_action(window.state.sampler.class_names.index("push"))(window)
+def roots_seen_from_above(window: MainWindow) -> None:
+    """The last frame of the (action, seed 0–3) whose roots cover the most ground, seen from
+    the top: trails and ghosts show (which one that is depends on the shipped model)."""
+    sampler = window.state.sampler
+
+    def ground_covered(choice: tuple[int, int]) -> float:
+        roots = sampler.sample(*choice).joints[:, :, 0][..., [0, 2]]  # (P, T, 2): x, z
+        return float(np.ptp(roots, axis=1).max(axis=-1).sum())
+
+    choices = [(a, seed) for a in range(len(sampler.class_names)) for seed in range(4)]
+    action, seed = max(choices, key=ground_covered)
+    panel_set(seed_spin=seed)(window)
+    pick_action(action)(window)
     settle(window)
     camera("top")(window)
-    window.state.set_frame(50)
+    window.state.set_frame(window.state.clip.motion.joints.shape[1] - 1)
 
 
 @dataclass(frozen=True)
@@ -542,10 +552,10 @@ CONTROLS = (
         for preset in ("side", "top", "follow")
     ),
     Control("trails", lambda w: w.trails_action.trigger(), _trail_is_the_root_path,
-            scene=("extras",), setup=push_seen_from_above,
+            scene=("extras",), setup=roots_seen_from_above,
             undo=lambda w: w.trails_action.trigger()),
     Control("ghost", lambda w: w.ghost_action.trigger(), _ghosts_are_earlier_poses,
-            scene=("extras",), setup=push_seen_from_above,
+            scene=("extras",), setup=roots_seen_from_above,
             undo=lambda w: w.ghost_action.trigger()),
 )  # fmt: skip
 
