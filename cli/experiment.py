@@ -17,6 +17,7 @@ parser of `cli.commands` (which does).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import shlex
@@ -161,6 +162,7 @@ class _Job:
     run: Path
     seed: int
     users: list[tuple[TableConfig, Row]]
+    statuses: list[str]  # each user's `run_state` status when the job was made
 
     @property
     def name(self) -> str:
@@ -202,7 +204,7 @@ class TableRunner:
                 row = config.row(state.row)
                 if state.status == "conflict":
                     raise ExperimentConfigError(f"{config.path}: {state.detail}")
-                job = found.setdefault(state.path, _Job(state.path, state.seed, []))
+                job = found.setdefault(state.path, _Job(state.path, state.seed, [], []))
                 first, first_row = (job.users or [(config, row)])[0]
                 if first.iterations != config.iterations:
                     raise ExperimentConfigError(
@@ -211,15 +213,15 @@ class TableRunner:
                         f"({config.iterations} against {first.iterations} iterations)"
                     )
                 job.users.append((config, row))
+                job.statuses.append(state.status)
         return list(found.values())
 
     def run(self) -> dict[str, list[str]]:
         todo, elsewhere = [], 0
         for job in self.jobs_to_do():
-            states = [run_state(self.runs, c, r, job.seed).status for c, r in job.users]
-            if all(status == "done" for status in states):
+            if all(status == "done" for status in job.statuses):
                 self.report["skipped"].append(job.name)
-            elif "running" in states:
+            elif "running" in job.statuses:
                 self.say(f"{job.name}: another runner is working on it, left alone")
                 self.report["skipped"].append(job.name)
                 elsewhere += 1
@@ -365,15 +367,11 @@ def _wait_with_usage(child: subprocess.Popen) -> tuple[int, float | None]:
     return child.returncode, usage.ru_utime + usage.ru_stime
 
 
-_CPU_MODEL: list[str] = []
-
-
+@functools.cache
 def _cpu_model() -> str:
-    if not _CPU_MODEL:
-        from core.hardware import cpu_capabilities
+    from core.hardware import cpu_capabilities
 
-        _CPU_MODEL.append(cpu_capabilities().model)
-    return _CPU_MODEL[0]
+    return cpu_capabilities().model
 
 
 def _take_lock(run: Path) -> bool:
@@ -435,7 +433,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     for config in configs:
         check_inputs(config)
     runner = TableRunner(configs, args.runs, args.jobs, args.threads)
-    runner.jobs_to_do()  # a folder that cannot be used: refused before anything starts
     previous = signal.signal(signal.SIGTERM, _raise_on_sigterm)  # stop the children too
     try:
         report = runner.run()

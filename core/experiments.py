@@ -722,7 +722,7 @@ def orderings(table: dict) -> list[dict]:
 
 
 def _orderings_markdown(table: dict) -> list[str]:
-    found = table["orderings"] if "orderings" in table else orderings(table)
+    found = table["orderings"]
     if not found:
         return []
     labels = {row["name"]: row["label"] for row in table["rows"]}

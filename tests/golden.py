@@ -13,7 +13,6 @@ Entries of the other models are kept as they are.
 
 from __future__ import annotations
 
-import hashlib
 import subprocess
 import sys
 from pathlib import Path
@@ -26,9 +25,10 @@ ACTIONS = {1: "punch", 2: "follow", 3: "gather", 4: "gather", 5: "gather"}
 
 
 def weights_sha256(persons: int) -> str:
+    from core.data.cache import file_sha256
     from core.sampling import default_model_path
 
-    return hashlib.sha256(Path(default_model_path(persons)).read_bytes()).hexdigest()
+    return file_sha256(default_model_path(persons))
 
 
 def sample_entries(persons: int) -> dict[str, np.ndarray]:
