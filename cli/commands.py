@@ -21,7 +21,7 @@ from cli.prepare import add_prepare_subcommand
 USAGE_ERROR = 2
 DEFAULT_EMA_DECAY = 0.0  # off until it is shown to help (docs/training.md)
 DEFAULT_EVAL_EVERY = 500
-KEEP_BEST = ("fid_w", "accuracy")
+KEEP_BEST = ("fid_w", "accuracy", "fid_a")  # core.training.KEEP_BEST, without importing it
 
 
 class UsageError(Exception):
@@ -350,12 +350,17 @@ def _add_train_arguments(t: argparse.ArgumentParser) -> None:
                          help="with a weight average, also score the raw weights (raw_val_*); "
                          "--keep-best then keeps whichever set scores better")  # fmt: skip
     quality.add_argument("--keep-best", choices=KEEP_BEST, default=None,
-                         help="keep the best-scoring weights in best/model.safetensors")  # fmt: skip
+                         help="keep the best-scoring weights in best/model.safetensors (fid_a: "
+                         "several persons)")  # fmt: skip
     quality.add_argument("--recognizer", default="default",
                          help="recogniser for the scores: 'default' or a file")  # fmt: skip
     quality.add_argument("--validation", default="auto", metavar="SPEC",
                          help="validation split: 'auto' (synthetic: data seed 2; a cache: its "
                          "'val' split) or a --data spec")  # fmt: skip
+    quality.add_argument("--single-person-recognizer", default="default", metavar="FILE",
+                         help="several persons: the one-person recogniser of the validation "
+                         "FID^a: 'default' (the embedded one where it fits the skeleton), "
+                         "'none' or a file")  # fmt: skip
     _add_model_flags(t)
 
 
@@ -530,12 +535,21 @@ def cmd_train(args: argparse.Namespace) -> int:
             from core.validation import ValidationError, validation_for
 
             try:
-                validation = validation_for(args.data, dataset, args.recognizer, args.validation)
+                validation = validation_for(args.data, dataset, args.recognizer, args.validation,
+                                            args.single_person_recognizer)  # fmt: skip
             except (ValidationError, CheckpointError) as exc:
                 if eval_explicit:  # asked for: a usage error
                     raise UsageError(f"--eval-every: {exc}") from None
                 print(f"note: in-training evaluation is off: {exc}", file=sys.stderr)
                 config = replace(config, eval_every=0, keep_best=None)
+        if config.keep_best == "fid_a" and (validation is None or not validation.single_person):
+            raise UsageError(
+                "--keep-best fid_a: FID^a needs several persons; this run has one"
+                if dataset.persons == 1
+                else f"--keep-best fid_a: no one-person recogniser of skeleton "
+                f"{dataset.skeleton.name} for FID^a (--single-person-recognizer "
+                f"{args.single_person_recognizer})"
+            )
         trainer = Trainer(
             dataset, out, config, model_config, validation=validation, model=kind.name
         )
@@ -562,7 +576,9 @@ def cmd_train(args: argparse.Namespace) -> int:
                 v = event.validation
                 bar.write(f"iteration {event.iteration}: validation accuracy "
                           f"{100 * v['val_accuracy']:.1f} %, FID_w {v['val_fid_w']:.3f}, "
-                          f"FID_m {v['val_fid_m']:.3f} ({v['eval_seconds']:.1f} s)")  # fmt: skip
+                          f"FID_m {v['val_fid_m']:.3f}"
+                          + (f", FID^a {v['val_fid_a']:.3f}" if "val_fid_a" in v else "")
+                          + f" ({v['eval_seconds']:.1f} s)")  # fmt: skip
         bar.update(trainer.iteration - last)
         bar.close()
         if show:

@@ -54,21 +54,22 @@ from core.models.kernels import (
     use_kernels,
 )
 from core.models.kinds import DEFAULT_KIND, Body, get_kind, kind_of_config, representation_of
-from core.recognition import TrainedRecognizer
 from core.run_folder import TRAINING_STATE
-from core.validation import ValidationScorer, ValidationScores, check_disjoint
+from core.validation import ValidationScorer, ValidationScores, ValidationSet, check_disjoint
 
 LossKind = Literal["hinge", "wgan-gp"]
 BEST = "best"  # the run folder's sub-folder for the best-scoring sampling weights
-KEEP_BEST = ("fid_w", "accuracy")
+KEEP_BEST = ("fid_w", "accuracy", "fid_a")  # fid_a: several persons only
 
 
 # What `Trainer.resume` reads besides the training state: ``best/best.json`` and the
 # ``iteration`` of each ``metrics.jsonl`` line.
 _SCORE = schema.Number(finite=False)
-_KEPT_SCORES = schema.Object(
-    {"val_accuracy": schema.Field(_SCORE), "val_fid_w": schema.Field(_SCORE)}
-)
+_KEPT_SCORES = schema.Object({
+    "val_accuracy": schema.Field(_SCORE),
+    "val_fid_w": schema.Field(_SCORE),
+    "val_fid_a": schema.Field(_SCORE, required=False),
+})  # fmt: skip
 BEST_SPEC = schema.Object({
     "keep_best": schema.Field(schema.Str(32)),
     "scores": schema.Field(_KEPT_SCORES),
@@ -117,7 +118,7 @@ class TrainingConfig:
     eval_every: int = 0
     eval_per_class: int = 20
     eval_raw: bool = False  # with a weight average, also score the raw weights (twice the cost)
-    keep_best: str | None = None  # "fid_w" or "accuracy": keep best/model.safetensors
+    keep_best: str | None = None  # "fid_w", "accuracy" or "fid_a": keep best/model.safetensors
 
     def __post_init__(self) -> None:
         self.betas = tuple(float(b) for b in self.betas)  # YAML/JSON ints break Adam
@@ -263,12 +264,12 @@ class Trainer:
         config: TrainingConfig,
         generator_config=None,
         discriminator_widths: tuple[int, ...] | None = None,
-        validation: tuple[TrainedRecognizer, MotionDataset] | None = None,
+        validation: ValidationSet | None = None,
         model: str | None = None,
     ) -> None:
         """``model``: the kind (`core.models.kinds`); None: the kind of ``generator_config``,
         else ActFormer. ``generator_config``: that kind's config (None: its defaults for
-        ``dataset``). ``validation``: a recogniser and a validation split that `validate`
+        ``dataset``). ``validation``: the recognisers and validation split that `validate`
         scores the sampling weights with, every ``config.eval_every`` iterations."""
         if model is None:
             model = DEFAULT_KIND if generator_config is None else kind_of_config(generator_config)
@@ -341,13 +342,18 @@ class Trainer:
             if config.ema_decay > 0
             else None
         )
+        if config.keep_best == "fid_a" and (validation is None or not validation.single_person):
+            raise ValueError(
+                "keep_best 'fid_a' needs several persons and a single-person recogniser "
+                "for the validation scores"
+            )
         self.scorer: ValidationScorer | None = None
         if validation is not None and config.eval_every and self.rank == 0:  # rank 0 scores
-            recognizer, split = validation
-            check_disjoint(dataset, split)
+            check_disjoint(dataset, validation.split)
             self.scorer = ValidationScorer(
-                recognizer, split, self.latent_noise, None, config.eval_per_class
-            )
+                validation.recognizer, validation.split, self.latent_noise, None,
+                config.eval_per_class, single_person=validation.single_person,
+            )  # fmt: skip
         self.best: dict | None = None  # the best validation row so far (keep_best)
         self.notes: list[str] = []  # what a front-end should tell the user about this run
         # _g_fakes makes the discriminator steps' fakes, _g_train runs the generator step
@@ -623,6 +629,8 @@ class Trainer:
         """Higher is better, by ``keep_best`` (accuracy: ties broken by the lower FID_w)."""
         if self.config.keep_best == "accuracy":
             return (scores["val_accuracy"], -scores["val_fid_w"])
+        if self.config.keep_best == "fid_a":
+            return (-scores["val_fid_a"],)
         return (-scores["val_fid_w"],)
 
     def _save_best(

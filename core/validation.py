@@ -1,11 +1,14 @@
-"""Scores a generator during training: Accuracy, FID_w and FID_m on a validation split.
+"""Scores a generator during training: Accuracy, FID_w, FID_m (and, for several persons,
+FID^a) on a validation split.
 
 A `ValidationScorer` is built once per run: a recogniser that fits the training data, the
 recogniser features of every non-overlapping window of a validation split (neither the
 training nor the held-out split: for the synthetic data another data seed), and a fixed set
 of latents, ``per_class`` per class from fixed seeds. `ValidationScorer.score` then runs the
 generator on those latents and compares the features of its output with the validation
-statistics, so two scores of a run differ only because the weights did.
+statistics, so two scores of a run differ only because the weights did. With a
+single-person recogniser it also scores FID^a: per-person features max-pooled over persons,
+as `core.evaluation` does, the measure the 3–5-person models are judged by.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import torch
 
 from core.data.cache import read_manifest, resolve_cache_spec
 from core.data.dataset import MotionDataset, load_dataset, synthetic_dataset
-from core.metrics import accuracy, fid_per_class, frechet_distance
+from core.metrics import accuracy, fid_per_class, frechet_distance, max_pool_persons
 from core.prior import GaussianProcessPrior
 from core.recognition import (
     TrainedRecognizer,
@@ -38,19 +41,33 @@ class ValidationError(ValueError):
 
 
 @dataclass(frozen=True)
+class ValidationSet:
+    """What a run is scored with: the recogniser, the validation split and, for several
+    persons, the single-person recogniser of FID^a (None: no FID^a)."""
+
+    recognizer: TrainedRecognizer
+    split: MotionDataset
+    single_person: TrainedRecognizer | None = None
+
+
+@dataclass(frozen=True)
 class ValidationScores:
     iteration: int
     accuracy: float
     fid_w: float
     fid_m: float
+    fid_a: float | None = None
 
     def to_dict(self) -> dict:
-        return {
+        row = {
             "iteration": self.iteration,
             "val_accuracy": self.accuracy,
             "val_fid_w": self.fid_w,
             "val_fid_m": self.fid_m,
         }
+        if self.fid_a is not None:
+            row["val_fid_a"] = self.fid_a
+        return row
 
 
 def check_fits(recognizer: TrainedRecognizer, dataset: MotionDataset, what: str) -> None:
@@ -66,6 +83,16 @@ def check_fits(recognizer: TrainedRecognizer, dataset: MotionDataset, what: str)
         raise ValidationError(
             f"recogniser {recognizer.source or '(in memory)'} does not fit {what} "
             f"{dataset.name!r}: " + "; ".join(problems)
+        )
+
+
+def check_single_person(single: TrainedRecognizer, dataset: MotionDataset) -> None:
+    """Refuse an FID^a recogniser that takes several persons or another skeleton."""
+    if single.persons != 1 or tuple(single.skeleton.parents) != tuple(dataset.skeleton.parents):
+        raise ValidationError(
+            f"recogniser {single.source or '(in memory)'} cannot score FID^a of "
+            f"{dataset.name!r}: it takes {single.persons} person(s) of skeleton "
+            f"{single.skeleton.name}, FID^a needs 1 person of {dataset.skeleton.name}"
         )
 
 
@@ -95,9 +122,13 @@ class ValidationScorer:
         persons_per_latent: int | None = None,
         per_class: int = 20,
         batch_size: int = 256,
+        single_person: TrainedRecognizer | None = None,
     ) -> None:
-        """``persons_per_latent``: the person count for unshared latents, None when shared."""
+        """``persons_per_latent``: the person count for unshared latents, None when shared;
+        ``single_person``: a one-person recogniser on the same skeleton, for FID^a."""
         check_fits(recognizer, validation, "the validation split")
+        if single_person is not None:
+            check_single_person(single_person, validation)
         if per_class < 2:
             raise ValidationError(f"per_class must be ≥ 2, got {per_class}")
         self.recognizer, self.batch_size = recognizer, batch_size
@@ -119,6 +150,12 @@ class ValidationScorer:
                 f"{prior.frames} frames for {', '.join(missing)}"
             )
         self.real_features, _ = recognizer.features_and_logits(windows, batch_size)
+        self.single_person = single_person
+        self.real_aggregated = (
+            None
+            if single_person is None
+            else max_pool_persons(single_person.per_person_features(windows, batch_size))
+        )  # fmt: skip
 
     @torch.no_grad()
     def score(self, generator: torch.nn.Module, iteration: int) -> ValidationScores:
@@ -136,27 +173,41 @@ class ValidationScorer:
                 outputs.append(generator(z, labels).float().cpu())
         finally:
             generator.train(was_training)
-        features, logits = self.recognizer.features_and_logits(torch.cat(outputs), self.batch_size)
+        generated = torch.cat(outputs)
+        features, logits = self.recognizer.features_and_logits(generated, self.batch_size)
         fid_m, _ = fid_per_class(
             features, self.labels, self.real_features, self.real_labels, warn_singular=False
         )
+        fid_a = None
+        if self.single_person is not None:
+            aggregated = max_pool_persons(
+                self.single_person.per_person_features(generated, self.batch_size)
+            )
+            fid_a = frechet_distance(aggregated, self.real_aggregated, warn_singular=False)
         return ValidationScores(
             iteration=int(iteration),
             accuracy=accuracy(logits.argmax(1), self.labels),
             fid_w=frechet_distance(features, self.real_features, warn_singular=False),
             fid_m=fid_m,
+            fid_a=fid_a,
         )
 
 
 def validation_for(
-    data: str, training: MotionDataset, recognizer: str = "default", split: str = "auto"
-) -> tuple[TrainedRecognizer, MotionDataset]:
-    """The recogniser and validation split for a run trained on ``data``.
+    data: str,
+    training: MotionDataset,
+    recognizer: str = "default",
+    split: str = "auto",
+    single_person: str = "default",
+) -> ValidationSet:
+    """The recognisers and validation split for a run trained on ``data``.
 
     ``recognizer``: ``"default"`` (the embedded one for the person count) or a file.
     ``split``: ``"auto"`` (synthetic: data seed `SYNTHETIC_VALIDATION_SEED`; a cache: its
-    `VALIDATION_SPLIT` split) or a ``--data``-style spec. Raises `ValidationError` saying
-    what is missing; the training split itself is refused (`check_disjoint`).
+    `VALIDATION_SPLIT` split) or a ``--data``-style spec. ``single_person`` (FID^a, several
+    persons only): ``"default"`` (the embedded one-person recogniser where it fits the
+    skeleton, else none), ``"none"`` or a file. Raises `ValidationError` saying what is
+    missing; the training split itself is refused (`check_disjoint`).
     """
     persons = training.persons
     if recognizer == "default":
@@ -186,4 +237,19 @@ def validation_for(
     check_fits(trained, training, "the training data")
     check_fits(trained, validation, "the validation split")
     check_disjoint(training, validation)
-    return trained, validation
+    return ValidationSet(trained, validation, _single_person_for(training, single_person))
+
+
+def _single_person_for(training: MotionDataset, spec: str) -> TrainedRecognizer | None:
+    if training.persons == 1 or spec == "none":
+        return None
+    if spec != "default":
+        single = load_recognizer(spec)
+        check_single_person(single, training)
+        return single
+    path = default_recognizer_path(1)
+    if not path.is_file():
+        return None
+    single = load_recognizer(path)
+    fits = tuple(single.skeleton.parents) == tuple(training.skeleton.parents)
+    return single if fits else None

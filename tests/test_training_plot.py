@@ -26,3 +26,23 @@ def test_validation_scores_add_two_panels(tmp_path):
     plot_runs({"a": plain, "b": scored}, tmp_path / "scored.png", window=2)
     with Image.open(tmp_path / "plain.png") as a, Image.open(tmp_path / "scored.png") as b:
         assert b.width > 1.8 * a.width and a.height == b.height
+
+
+def test_a_several_person_run_draws_fid_a_beside_fid_w(tmp_path, monkeypatch):
+    from matplotlib.axes import Axes
+
+    scored = _log(tmp_path / "b", True)
+    for row in scored:
+        if "val_fid_w" in row:
+            row["val_fid_a"] = 2 * row["val_fid_w"]
+    drawn = {}
+    plot = Axes.plot
+
+    def recording(ax, *args, label=None, **kwargs):
+        drawn[label] = list(args[1]) if len(args) > 1 else None
+        return plot(ax, *args, label=label, **kwargs)
+
+    monkeypatch.setattr(Axes, "plot", recording)
+    plot_runs({"b": scored}, tmp_path / "scored.png", window=2)
+    assert drawn["b FID^a"] == [18.0, 6.0]
+    assert drawn["b"] == [9.0, 3.0]  # FID_w, drawn after Accuracy under the same label

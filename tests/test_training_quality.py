@@ -4,6 +4,7 @@ resume, the best checkpoint, a torn log line, and the command line's choices."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import pytest
 import torch
@@ -186,3 +187,38 @@ def test_a_resumed_run_takes_its_configured_learning_rate(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "generator learning rate 0.0002 → 5e-05 from iteration 3" in out
     assert "discriminator learning rate 0.0002 → 5e-05 from iteration 3" in out
+
+
+def test_several_persons_can_keep_the_weights_of_the_best_fid_a(tmp_path):
+    training = synthetic_dataset(2, seed=0, clips_per_action=1)
+    validation = validation_for("synthetic", training)
+    assert validation.single_person is not None and validation.single_person.persons == 1
+    # a smaller validation split than the real one, to keep the test short
+    validation = replace(validation, split=synthetic_dataset(2, seed=2, clips_per_action=2))
+    trainer = make_trainer(tmp_path, iterations=4, dataset=training, validation=validation,
+                           eval_every=2, eval_per_class=2, keep_best="fid_a")  # fmt: skip
+    trainer.run()
+    rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    scored = [r for r in rows if "val_fid_a" in r]
+    assert [r["iteration"] for r in scored] == [2, 4]
+    best = min(scored, key=lambda r: r["val_fid_a"])
+    kept = json.loads((tmp_path / BEST / "best.json").read_text())
+    assert (kept["iteration"], kept["kept"]["val_fid_a"]) == (best["iteration"], best["val_fid_a"])
+    resumed = make_trainer(tmp_path, iterations=4, dataset=training, validation=validation,
+                           eval_every=2, eval_per_class=2, keep_best="fid_a")  # fmt: skip
+    resumed.resume()
+    assert resumed.best == kept["kept"]
+
+
+def test_fid_a_selection_is_refused_for_one_person(tmp_path, synthetic_run_data, capsys):
+    training, validation = synthetic_run_data
+    assert validation.single_person is None
+    with pytest.raises(ValueError, match="keep_best 'fid_a' needs several persons"):
+        make_trainer(tmp_path, iterations=2, dataset=training, validation=validation,
+                     eval_every=2, keep_best="fid_a")  # fmt: skip
+    args = ["train", "--data", "synthetic", "--persons", "1", "--iterations", "1",
+            "--out", str(tmp_path / "r"), "--eval-every", "1", "--keep-best", "fid_a"]  # fmt: skip
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "error: --keep-best fid_a: FID^a needs several persons; this run has one"
+    assert not (tmp_path / "r").exists()

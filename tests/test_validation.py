@@ -74,3 +74,49 @@ def test_unusable_recogniser_and_overlapping_splits_are_refused(scorer_and_data)
     with pytest.raises(ValidationError, match="shares 3 clip"):
         check_disjoint(validation, subset)
     check_disjoint(other, validation)  # different data seeds: disjoint
+
+
+@pytest.fixture(scope="module")
+def two_person_scorer():
+    """A 2-person scorer with the one-person recogniser's FID^a, and other real 2P clips."""
+    validation = synthetic_dataset(2, seed=2, clips_per_action=3)
+    other = synthetic_dataset(2, seed=1, clips_per_action=3)
+    scorer = ValidationScorer(
+        load_recognizer(default_recognizer_path(2)), validation, GaussianProcessPrior(60, 8),
+        per_class=4, single_person=load_recognizer(default_recognizer_path(1)),
+    )  # fmt: skip
+    return scorer, other
+
+
+class SwappedPersons(nn.Module):
+    def __init__(self, inner: nn.Module) -> None:
+        super().__init__()
+        self.inner = inner
+
+    def forward(self, z: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        return self.inner(z, labels).flip(1)
+
+
+def test_several_persons_are_also_scored_by_fid_a(two_person_scorer, scorer_and_data):
+    scorer, other = two_person_scorer
+    real = WindowsGenerator(other)
+    good = scorer.score(real, iteration=3)
+    bad = scorer.score(WindowsGenerator(other, noise=True), iteration=3)
+    assert good.fid_a is not None and good.fid_a < bad.fid_a / 5
+    assert good.to_dict()["val_fid_a"] == good.fid_a
+    # max-pooled over persons: swapping them leaves FID^a as it was; the 2P recogniser,
+    # which sees who is who, does change its features
+    swapped = scorer.score(SwappedPersons(real), iteration=3)
+    assert swapped.fid_a == pytest.approx(good.fid_a, rel=1e-9, abs=1e-9)
+    assert swapped.fid_w != good.fid_w
+    one_person, _, one_person_other = scorer_and_data
+    assert one_person.single_person is None
+    assert "val_fid_a" not in one_person.score(WindowsGenerator(one_person_other), 0).to_dict()
+
+
+def test_fid_a_needs_a_one_person_recogniser_of_the_skeleton(two_person_scorer):
+    validation = synthetic_dataset(2, seed=2, clips_per_action=3)
+    two_person = load_recognizer(default_recognizer_path(2))
+    with pytest.raises(ValidationError, match=r"cannot score FID\^a .* takes 2 person"):
+        ValidationScorer(two_person, validation, GaussianProcessPrior(60, 8),
+                         single_person=two_person)  # fmt: skip

@@ -32,8 +32,8 @@ def smooth(values: list[float], window: int) -> list[float]:
 
 def plot_runs(runs: dict[str, list[dict]], out: str | os.PathLike, window: int = 10) -> None:
     """Losses and D(real) / D(fake), one line per run and quantity; with a third and fourth
-    panel (validation Accuracy and FID_w, the raw weights dashed where they were scored too)
-    when a run logged validation scores."""
+    panel (validation Accuracy and FID_w, the raw weights dashed where they were scored too,
+    FID^a dotted for several persons) when a run logged validation scores."""
     steps = {name: [r for r in rows if "d_loss" in r] for name, rows in runs.items()}
     scored = {name: [r for r in rows if "val_fid_w" in r] for name, rows in runs.items()}
     panels = 4 if any(scored.values()) else 2
@@ -59,8 +59,13 @@ def plot_runs(runs: dict[str, list[dict]], out: str | os.PathLike, window: int =
                 accuracy.plot(it, [100 * r["raw_val_accuracy"] for r in raw], "x--", ms=4,
                               label=f"{name} raw")  # fmt: skip
                 fid.plot(it, [r["raw_val_fid_w"] for r in raw], "x--", ms=4, label=f"{name} raw")
+            aggregated = [r for r in rows if "val_fid_a" in r]  # several persons
+            if aggregated:
+                it = [r["iteration"] for r in aggregated]
+                fid.plot(it, [r["val_fid_a"] for r in aggregated], "s:", ms=3,
+                         label=f"{name} FID^a")  # fmt: skip
         accuracy.set(title="validation Accuracy (%)", xlabel="iteration", ylim=(0, 100))
-        fid.set(title="validation FID_w", xlabel="iteration", yscale="log")
+        fid.set(title="validation FID", xlabel="iteration", yscale="log")
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)

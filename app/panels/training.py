@@ -83,9 +83,12 @@ _CURVES = {  # key: (plot, label, colour, dashed)
     "raw_val_accuracy": ("accuracy", "raw weights", "#D55E00", True),
     "val_fid_w": ("fid", "sampling weights", "#0072B2", False),
     "raw_val_fid_w": ("fid", "raw weights", "#D55E00", True),
+    "val_fid_a": ("fid", "FID^a, sampling weights", "#009E73", False),  # several persons
+    "raw_val_fid_a": ("fid", "FID^a, raw weights", "#CC79A7", True),
 }
 STEP_KEYS = ("d_loss", "g_loss", "d_real", "d_fake")
-SCORE_KEYS = ("val_accuracy", "raw_val_accuracy", "val_fid_w", "raw_val_fid_w")
+SCORE_KEYS = ("val_accuracy", "raw_val_accuracy", "val_fid_w", "raw_val_fid_w", "val_fid_a",
+              "raw_val_fid_a")  # fmt: skip
 DEFAULT_EMA_DECAY = 0.0  # off until it is shown to help (docs/training.md)
 DEFAULT_EVAL_EVERY = 500
 
