@@ -482,7 +482,12 @@ def cmd_train(args: argparse.Namespace) -> int:
             ema_decay = (
                 saved.get("ema_decay", DEFAULT_EMA_DECAY) if args.resume else DEFAULT_EMA_DECAY
             )
-        eval_explicit = args.eval_every is not None or args.keep_best is not None
+        eval_explicit = (  # asked for: a recogniser or split that cannot score is an error
+            args.eval_every is not None
+            or args.keep_best is not None
+            or args.recognizer != "default"
+            or args.single_person_recognizer != "default"
+        )
         eval_every = args.eval_every if args.eval_every is not None else DEFAULT_EVAL_EVERY
         if args.keep_best and not eval_every:
             raise UsageError("--keep-best needs --eval-every > 0")

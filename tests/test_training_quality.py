@@ -222,3 +222,15 @@ def test_fid_a_selection_is_refused_for_one_person(tmp_path, synthetic_run_data,
     err = capsys.readouterr().err.strip()
     assert err == "error: --keep-best fid_a: FID^a needs several persons; this run has one"
     assert not (tmp_path / "r").exists()
+
+
+def test_a_bad_fid_a_recogniser_file_is_a_usage_error(tmp_path, capsys):
+    bad = tmp_path / "broken.safetensors"
+    bad.write_bytes(b"not a recogniser")
+    args = ["train", "--data", "synthetic", "--persons", "2", "--iterations", "1",
+            "--out", str(tmp_path / "r"), "--single-person-recognizer", str(bad)]  # fmt: skip
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: --eval-every:") and "broken.json" in err and "not found" in err
+    assert len(err.splitlines()) == 1
+    assert not (tmp_path / "r").exists()
