@@ -251,5 +251,8 @@ def _single_person_for(training: MotionDataset, spec: str) -> TrainedRecognizer 
     if not path.is_file():
         return None
     single = load_recognizer(path)
-    fits = tuple(single.skeleton.parents) == tuple(training.skeleton.parents)
-    return single if fits else None
+    try:
+        check_single_person(single, training)
+    except ValidationError:  # another skeleton: no FID^a by default
+        return None
+    return single

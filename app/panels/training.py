@@ -86,9 +86,7 @@ _CURVES = {  # key: (plot, label, colour, dashed)
     "val_fid_a": ("fid", "FID^a, sampling weights", "#009E73", False),  # several persons
     "raw_val_fid_a": ("fid", "FID^a, raw weights", "#CC79A7", True),
 }
-STEP_KEYS = ("d_loss", "g_loss", "d_real", "d_fake")
-SCORE_KEYS = ("val_accuracy", "raw_val_accuracy", "val_fid_w", "raw_val_fid_w", "val_fid_a",
-              "raw_val_fid_a")  # fmt: skip
+LOGGED_KEYS = tuple(k for k in _CURVES if k != "rate")  # from metrics.jsonl; the rate is ours
 DEFAULT_EMA_DECAY = 0.0  # off until it is shown to help (docs/training.md)
 DEFAULT_EVAL_EVERY = 500
 
@@ -654,7 +652,7 @@ class TrainingPanel(QWidget):
 
     def _append(self, iteration: int, values: dict, rate: float | None) -> None:
         """One ``metrics.jsonl`` row: a step's losses and scores, or a validation row."""
-        for key in (*STEP_KEYS, *SCORE_KEYS):
+        for key in LOGGED_KEYS:
             if key not in values:
                 continue
             xs, ys = self.series[key]
