@@ -70,6 +70,17 @@ class WeightAverage:
         self.updates = int(state["updates"])
 
 
+def power_iteration(model: nn.Module, on: bool) -> None:
+    """Turn the power-iteration step of every spectral-norm parametrisation in ``model`` on
+    or off (its training flag), leaving every other module's mode as it is: batch-norm
+    keeps using batch statistics, so a pass with the step off computes what a training-mode
+    pass would, on the same normalised weights as the pass before."""
+    for module in model.modules():
+        if parametrize.is_parametrized(module):
+            for parametrizations in module.parametrizations.values():
+                parametrizations.train(on)
+
+
 @torch.no_grad()
 def refresh_spectral_norms(model: nn.Module, iterations: int = 20) -> nn.Module:
     """Run ``iterations`` power-iteration steps of every spectral-norm parametrisation on

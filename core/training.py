@@ -42,7 +42,7 @@ from core.checkpoint import (
 )
 from core.data.dataset import MotionDataset
 from core.data.windows import WindowSampler
-from core.ema import WeightAverage, refresh_spectral_norms
+from core.ema import WeightAverage, power_iteration, refresh_spectral_norms
 from core.hardware import PRECISIONS, PrecisionChoice, resolve_precision
 from core.models.discriminator import POOLINGS
 from core.models.generator import GeneratorConfig
@@ -412,14 +412,17 @@ class Trainer:
         """The D steps' fakes ``(d_steps·local, P, T, V, C)`` float32, from the generator as
         it stands: one no-grad pass per step's batch, which keeps the activations in cache
         (a quarter faster than one pass over all of them, ``docs/performance.md``). The first
-        pass takes the spectral norms' power-iteration step; the others run in eval mode and
-        reuse those vectors, so every pass uses the same weights, as one pass would."""
+        pass takes the spectral norms' power-iteration step; the others reuse those vectors,
+        so every pass uses the same weights, as one pass would. Everything else stays in
+        training mode: CSGN's batch-norm normalises each pass with its batch's statistics,
+        as in the generator step (in eval mode, its running statistics gave the
+        discriminator fakes unlike those the generator is trained on)."""
         parts = []
         with torch.no_grad(), self._autocast():
             for start in range(0, z.shape[0], local):
-                self.generator.train(start == 0)
+                power_iteration(self.generator, start == 0)
                 parts.append(self._g_fakes(z[start : start + local], labels[start : start + local]))
-        self.generator.train()
+        power_iteration(self.generator, True)
         return torch.cat(parts).float()
 
     def train_iteration(self) -> dict[str, float]:

@@ -134,6 +134,21 @@ def _blend(seed_b: int, blend: float):
     return Interpolation(seed_b, blend)
 
 
+def test_csgn_discriminator_fakes_use_batch_statistics_like_the_generator_step(tmp_path):
+    trainer = make_trainer("csgn", tmp_path / "a", iterations=1)
+    twin = make_trainer("csgn", tmp_path / "b", iterations=1)  # the same weights and buffers
+    z, labels = trainer._noise(4 * 4)
+    fakes = trainer._fakes_per_step(z, labels, 4)  # four passes of 4
+    with torch.no_grad():
+        twin.generator.train()
+        each = torch.cat([twin.generator(z[i : i + 4], labels[i : i + 4]) for i in range(0, 16, 4)])
+        twin.generator.eval()  # running statistics: what the passes must not use
+        running = twin.generator(z, labels)
+    torch.testing.assert_close(fakes, each, atol=1e-6, rtol=1e-5)
+    assert (fakes[4:] - running[4:]).abs().max() > 1e-2
+    assert trainer.generator.training and all(m.training for m in trainer.generator.modules())
+
+
 def test_resume_refuses_a_run_of_another_kind(tmp_path):
     make_trainer("actor", tmp_path, iterations=1).run()
     with pytest.raises(CheckpointError, match="trains model 'actor', not 'action2motion'"):
