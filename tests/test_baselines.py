@@ -22,6 +22,7 @@ from core.models.csgn import (
     CSGNConfig,
     CSGNGenerator,
     GraphConv,
+    VertexLinear,
     discriminator_config,
     upsampling_levels,
 )
@@ -300,6 +301,44 @@ def test_csgn_generator_grows_one_vertex_to_twenty_five():
     with torch.no_grad():
         model(noise(model, 2), torch.tensor([0, 1]))
     assert seen == [1, 5, 11, 25]
+
+
+def _vertex_features(model, z, labels) -> torch.Tensor:
+    """The last block's output ``(N, C, V, T)`` (what the head maps to poses)."""
+    h = model.top(model.embed(z.transpose(1, 2)[:, :, None], labels), labels)
+    for block in model.blocks:
+        h = block(h, labels)
+    return h
+
+
+def test_csgn_tells_left_from_right_limbs():
+    """Graph convolutions share weights over vertices: without the vertex embeddings, the
+    mirror images of the skeleton (left/right limbs) get identical features from the one-
+    vertex top, and with a shared head identical limb directions."""
+    model = build("csgn").eval()
+    z, labels = noise(model, 3), torch.tensor([0, 1, 2])
+    mirror = list(zip(NTU25.left_joints, NTU25.right_joints, strict=True))  # limb j = vertex j
+    with torch.no_grad():
+        h = _vertex_features(model, z, labels)
+        motion = model(z, labels)
+        for block in model.blocks:
+            block.vertex_embedding.zero_()
+        blind = _vertex_features(model, z, labels)
+    for left, right in mirror:
+        assert (h[:, :, left] - h[:, :, right]).abs().max() > 1e-3, (left, right)
+        assert (motion[..., left, :] - motion[..., right, :]).abs().max() > 1e-3, (left, right)
+        torch.testing.assert_close(blind[:, :, left], blind[:, :, right])
+
+
+def test_vertex_linear_maps_each_vertex_with_its_own_weights():
+    torch.manual_seed(0)
+    layer = VertexLinear(3, 2, vertices=4)
+    x = torch.randn(2, 3, 4, 5)
+    expected = torch.stack(
+        [torch.einsum("oc,nct->not", layer.weight[v], x[:, :, v]) + layer.bias[v, :, None]
+         for v in range(4)], dim=2,
+    )  # fmt: skip
+    torch.testing.assert_close(layer(x), expected)
 
 
 def test_graph_conv_matches_an_explicit_neighbour_sum():

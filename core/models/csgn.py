@@ -3,9 +3,15 @@
 * `CSGNGenerator` — the latent sequence ``z (N, T, C0)`` (drawn by the caller from
   `core.prior.GaussianProcessPrior`) starts on a one-vertex graph; each `UpsamplingBlock`
   refines the graph one level of the skeleton's coarsening pyramid in reverse (NTU-25:
-  1 → 5 → 11 → 25) by unpooling with the transposed pooling matrix, then mixes neighbours
-  with a graph convolution over the level's hop partitions and mixes time with a temporal
-  convolution. A linear head per vertex gives every person's pose.
+  1 → 5 → 11 → 25) by unpooling with the transposed pooling matrix and adding a learned
+  embedding of each vertex, then mixes neighbours with a graph convolution over the level's
+  hop partitions and mixes time with a temporal convolution. A linear map of each vertex's
+  own (`VertexLinear`) gives every person's pose.
+* Why the vertex embeddings and per-vertex head: graph convolutions share their weights
+  over vertices, so from a one-vertex top every vertex that a symmetry of the skeleton maps
+  onto another (left and right limbs) would get the other's features exactly, and a shared
+  head would give both the same limb direction (measured on the first version of this file:
+  ten left/right pairs identical, samples at chance; ``docs/paper-tables.md``).
 * `ConditionalBatchNorm` — the action enters through per-class scale and shift after every
   batch-norm (how the ActFormer paper makes CSGN conditional).
 * Its discriminator is the project's `core.models.discriminator.GraphDiscriminator`, whose
@@ -35,6 +41,7 @@ __all__ = [  # the graph blocks live in core.models.graph_layers; named here for
     "ConditionalBatchNorm",
     "GraphConv",
     "UpsamplingBlock",
+    "VertexLinear",
     "default_edges",
     "discriminator_config",
     "upsampling_levels",
@@ -151,12 +158,30 @@ class UpsamplingBlock(nn.Module):
     ) -> None:
         super().__init__()
         self.register_buffer("unpool", torch.from_numpy(unpool).float())
+        # which vertex is which: (C_in, V_fine, 1), on the scale of the unit-variance features
+        self.vertex_embedding = nn.Parameter(torch.randn(n_in, unpool.shape[0], 1))
         self.graph = _ConvNormAct(GraphConv(n_in, n_out, partitions), n_out, cfg.num_classes)
         self.temporal = _ConvNormAct(_temporal_conv(n_out, cfg.kernel), n_out, cfg.num_classes)
 
     def forward(self, x: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
         x = torch.einsum("vw,ncwt->ncvt", self.unpool.to(x.dtype), x)
+        x = x + self.vertex_embedding.to(x.dtype)
         return self.temporal(self.graph(x, labels), labels)
+
+
+class VertexLinear(nn.Module):
+    """A linear map per vertex, ``out[:, :, v] = W_v x[:, :, v] + b_v`` on ``(N, C, V, T)``
+    (``W (V, C_out, C_in)``, ``b (V, C_out)``; PyTorch's default linear initialisation)."""
+
+    def __init__(self, n_in: int, n_out: int, vertices: int) -> None:
+        super().__init__()
+        bound = 1.0 / n_in**0.5
+        self.weight = nn.Parameter(torch.empty(vertices, n_out, n_in).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(vertices, n_out).uniform_(-bound, bound))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = torch.einsum("voc,ncvt->novt", self.weight.to(x.dtype), x)
+        return y + self.bias.T[None, :, :, None].to(x.dtype)
 
 
 class CSGNGenerator(nn.Module):
@@ -183,7 +208,7 @@ class CSGNGenerator(nn.Module):
             UpsamplingBlock(w[i], w[i + 1], unpool, partitions, cfg)
             for i, (unpool, partitions) in enumerate(levels)
         )
-        self.head = nn.Conv2d(w[-1], cfg.persons * cfg.channels, 1)
+        self.head = VertexLinear(w[-1], cfg.persons * cfg.channels, cfg.vertices)
 
     def noise_shape(self, frames: int) -> tuple[int, ...]:
         return (frames, self.cfg.latent_channels)
