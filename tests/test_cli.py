@@ -164,3 +164,12 @@ def test_train_resume_keeps_the_runs_discriminator_norm_and_refuses_another(tmp_
     other = run_main(*common, "--iterations", 3, "--resume", "--d-filter-norm", "per-joint")
     assert other.returncode == 2
     assert "discriminator config differs" in other.stderr and "per-joint" in other.stderr
+
+
+def test_the_command_lines_choices_mirror_the_trainers():
+    """cli.commands copies a few core constants so that parsing needs no torch import."""
+    from cli import commands
+    from core import training
+
+    assert commands.KEEP_BEST == training.KEEP_BEST
+    assert commands.DEFAULT_EMA_DECAY == training.TrainingConfig().ema_decay
