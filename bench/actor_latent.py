@@ -18,7 +18,7 @@ import argparse
 
 import torch
 
-from bench.common import emit, set_threads
+from bench.common import add_window_arguments, emit, real_windows, set_threads
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -26,18 +26,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         prog="python -m bench.actor_latent", description=__doc__.splitlines()[0]
     )
     parser.add_argument("--checkpoint", required=True)
-    parser.add_argument("--samples", type=int, default=300)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--data-seed", type=int, default=1)
-    parser.add_argument("--threads", type=int, default=1)
+    add_window_arguments(parser, samples=300)
     return parser.parse_args(argv)
 
 
 def main(argv: list[str] | None = None) -> None:
-    from core.data.dataset import load_dataset
     from core.recognition import default_recognizer_path, load_recognizer
     from core.sampling import MotionSampler
-    from core.training import WindowSampler
 
     args = parse_args(argv)
     set_threads(args.threads)
@@ -49,8 +44,7 @@ def main(argv: list[str] | None = None) -> None:
     model = sampler.generator.eval()
     cfg = model.cfg
     recognizer = load_recognizer(default_recognizer_path(cfg.persons))
-    dataset = load_dataset("synthetic", cfg.persons, args.data_seed)
-    real, labels = WindowSampler(dataset, frames=cfg.frames, seed=args.seed).sample(args.samples)
+    real, labels = real_windows(cfg.persons, cfg.frames, args.samples, args.data_seed, args.seed)
     truth = labels.numpy()
     with torch.no_grad():
         mu, logvar = model.encode(real, labels)

@@ -153,6 +153,25 @@ def summary(times_ms: list[float]) -> dict[str, float]:
     }
 
 
+def add_window_arguments(parser, samples: int) -> None:
+    """``--samples``, ``--seed``, ``--data-seed`` (synthetic data seed of the real windows;
+    1: the held-out one) and ``--threads`` (default 1), for the sample-statistics scripts."""
+    parser.add_argument("--samples", type=int, default=samples)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--data-seed", type=int, default=1)
+    parser.add_argument("--threads", type=int, default=1)
+
+
+def real_windows(persons: int, frames: int, samples: int, data_seed: int, seed: int):
+    """``samples`` random ``frames``-long windows of the synthetic data of ``persons``,
+    data seed ``data_seed``: ``(motion (N, P, T, V, C), labels (N,))``."""
+    from core.data.dataset import load_dataset
+    from core.training import WindowSampler
+
+    dataset = load_dataset("synthetic", persons, data_seed)
+    return WindowSampler(dataset, frames=frames, seed=seed).sample(samples)
+
+
 def set_threads(threads: int | None) -> None:
     if threads is not None:
         if threads < 1:

@@ -22,7 +22,7 @@ import argparse
 
 import torch
 
-from bench.common import emit, set_threads
+from bench.common import add_window_arguments, emit, real_windows, set_threads
 
 
 def motion_statistics(x: torch.Tensor) -> dict[str, float]:
@@ -44,18 +44,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--checkpoint", default="default")
     parser.add_argument("--persons", type=int, default=1)
-    parser.add_argument("--samples", type=int, default=64)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--data-seed", type=int, default=1)
-    parser.add_argument("--threads", type=int, default=1)
+    add_window_arguments(parser, samples=64)
     return parser.parse_args(argv)
 
 
 def main(argv: list[str] | None = None) -> None:
-    from core.data.dataset import load_dataset
     from core.models.kinds import representation_of
     from core.sampling import MotionSampler
-    from core.training import WindowSampler
 
     args = parse_args(argv)
     set_threads(args.threads)
@@ -71,8 +66,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(
             f"{args.checkpoint}: the model has {cfg.persons} person(s), --persons is {args.persons}"
         )
-    dataset = load_dataset("synthetic", cfg.persons, args.data_seed)
-    real, _ = WindowSampler(dataset, frames=cfg.frames, seed=args.seed).sample(args.samples)
+    real, _ = real_windows(cfg.persons, cfg.frames, args.samples, args.data_seed, args.seed)
     noise = sampler.kind.noise(cfg).sample(args.samples, torch.Generator().manual_seed(args.seed))
     labels = torch.arange(args.samples) % cfg.num_classes
     with torch.no_grad():

@@ -1,4 +1,4 @@
-"""bench.motion_stats: the motion statistics against hand-made motions."""
+"""bench.motion_stats and bench.actor_latent: the statistics against hand-made motions and models."""
 
 from __future__ import annotations
 
@@ -46,3 +46,21 @@ def test_a_person_count_the_model_does_not_have_is_refused():
     model = ROOT / "resources" / "actformer_synthetic_1p.safetensors"
     with pytest.raises(SystemExit, match=r"has 1 person\(s\), --persons is 2"):
         main(["--checkpoint", str(model), "--persons", "2"])
+
+
+def test_actor_latent_reports_its_accuracies_and_refuses_other_kinds(tmp_path_factory, capsys):
+    from app_models import baseline_model
+
+    from bench import actor_latent
+
+    actor = baseline_model(tmp_path_factory, "actor", persons=1)
+    actor_latent.main(["--checkpoint", str(actor), "--samples", "20"])
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["samples"] == 20 and result["accuracy_real"] > 0.5  # the embedded recogniser
+    for key in ("accuracy_reconstructed_from_mu", "accuracy_prior_samples"):
+        assert 0.0 <= result[key] <= 1.0
+    assert result["posterior_sigma"] > 0
+    with pytest.raises(SystemExit, match="an ACTOR model is needed, this is 'actformer'"):
+        actor_latent.main(
+            ["--checkpoint", str(ROOT / "resources/actformer_synthetic_1p.safetensors")]
+        )
