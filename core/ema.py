@@ -7,7 +7,9 @@ After update ``t`` (counting from 1) every floating-point parameter holds
 so the average follows the raw weights closely while they change fast at the start and
 settles to ``decay`` later. Buffers (spectral-norm power-iteration vectors, integer
 counters) are copied, not averaged; `refresh_spectral_norms` re-estimates the vectors for the
-averaged weights before they are used.
+averaged weights before they are used. `power_iteration` switches the spectral norms'
+power-iteration step on or off without touching any other module's mode (the trainer's
+repeated no-grad passes).
 """
 
 from __future__ import annotations
