@@ -38,6 +38,8 @@ from core.experiments import (
     Row,
     TableConfig,
     aggregate,
+    archive_finished,
+    archive_run,
     finished_costs,
     finished_evaluations,
     load_table,
@@ -54,6 +56,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MAIN_COMMAND = (sys.executable, str(ROOT / "main.py"))
 DEFAULT_RUNS = Path("runs") / "experiments"  # gitignored
 DEFAULT_TABLES = Path("docs") / "tables"
+DEFAULT_RESULTS = Path("experiments") / "results"  # committed: what finished runs leave
 RUN_FAILED = 1
 # named specs that are not files
 NAMED_RECOGNIZERS = ("default", "auto", "none")
@@ -67,6 +70,10 @@ def add_experiment_subcommand(sub: argparse._SubParsersAction) -> None:
     runs_help = (f"run folders go under RUNS/<data>-<P>p/<model>-<id>/seed<k>, shared by the "
                  f"tables' rows that train the same thing (default {DEFAULT_RUNS})")  # fmt: skip
     out_help = f"output prefix: OUT.md, OUT.json, OUT.png (default {DEFAULT_TABLES}/<table>)"
+    results_help = (f"finished runs' evaluation reports, costs and training logs are copied to "
+                    f"RESULTS/<data>-<P>p/<model>-<id>/seed<k> (committed), and a run found "
+                    f"there is finished even without its run folder (default {DEFAULT_RESULTS})")  # fmt: skip
+    force_help = "overwrite a table file that lists more finished runs than are found now"
 
     r = actions.add_parser("run", help="train and evaluate every unfinished (row, seed), then "
                            "write the table")  # fmt: skip
@@ -76,17 +83,22 @@ def add_experiment_subcommand(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--threads", type=int, default=1, help="torch threads per run (default 1)")
     r.add_argument("--runs", type=Path, default=DEFAULT_RUNS, help=runs_help)
     r.add_argument("--out", type=Path, default=None, help=out_help)
+    r.add_argument("--results", type=Path, default=DEFAULT_RESULTS, help=results_help)
+    r.add_argument("--force", action="store_true", help=force_help)
     r.set_defaults(func=cmd_run)
 
     s = actions.add_parser("status", help="which rows and seeds are done, running, missing")
     s.add_argument("config", metavar="CONFIG", nargs="+", help="table file(s) (TOML)")
     s.add_argument("--runs", type=Path, default=DEFAULT_RUNS, help=runs_help)
+    s.add_argument("--results", type=Path, default=DEFAULT_RESULTS, help=results_help)
     s.set_defaults(func=cmd_status)
 
     t = actions.add_parser("table", help="write the table from the finished evaluations only")
     t.add_argument("config", metavar="CONFIG", nargs="+", help="table file(s) (TOML)")
     t.add_argument("--runs", type=Path, default=DEFAULT_RUNS, help=runs_help)
     t.add_argument("--out", type=Path, default=None, help=out_help)
+    t.add_argument("--results", type=Path, default=DEFAULT_RESULTS, help=results_help)
+    t.add_argument("--force", action="store_true", help=force_help)
     t.set_defaults(func=cmd_table)
 
 
@@ -185,10 +197,11 @@ class TableRunner:
 
     def __init__(self, configs: TableConfig | list[TableConfig], runs: Path, jobs: int = 1,
                  threads: int | None = 1, main: tuple[str, ...] = MAIN_COMMAND,
-                 say=print) -> None:  # fmt: skip
+                 say=None, results: Path | None = None) -> None:  # fmt: skip
         self.configs = [configs] if isinstance(configs, TableConfig) else list(configs)
         self.runs, self.jobs, self.threads = Path(runs), jobs, threads
-        self.main, self.say = tuple(main), say
+        self.results = None if results is None else Path(results)
+        self.main, self.say = tuple(main), say or functools.partial(_say, threading.Lock())
         self.report: dict[str, list[str]] = {"trained": [], "evaluated": [], "skipped": [],
                                              "failed": []}  # fmt: skip
         self._children: set[subprocess.Popen] = set()
@@ -200,7 +213,7 @@ class TableRunner:
         raises `ExperimentConfigError` for a folder that cannot be used as it is."""
         found: dict[Path, _Job] = {}
         for config in self.configs:
-            for state in table_states(self.runs, config):
+            for state in table_states(self.runs, config, self.results):
                 row = config.row(state.row)
                 if state.status == "conflict":
                     raise ExperimentConfigError(f"{config.path}: {state.detail}")
@@ -303,7 +316,7 @@ class TableRunner:
         """Train (or resume) the run to its budget; True when it is there."""
         config, row = job.users[0]
         run, name = job.run, job.name
-        state = run_state(self.runs, config, row, job.seed)
+        state = run_state(self.runs, config, row, job.seed, self.results)
         if state.status in ("missing", "partial"):
             resume = state.status == "partial"
             if not resume:  # a run killed before its first checkpoint: start it afresh
@@ -314,7 +327,7 @@ class TableRunner:
                      f"{' (resumed)' if resume else ''}; log {run / 'train.log'}")  # fmt: skip
             argv = config.train_argv(row, job.seed, run, self.threads, resume=resume)
             code = self._call(argv, run / "train.log")
-            state = run_state(self.runs, config, row, job.seed)
+            state = run_state(self.runs, config, row, job.seed, self.results)
             if code != 0 or state.status not in ("trained", "done"):
                 self._failed(name, f"training exited with status {code}", run / "train.log")
                 return False
@@ -329,7 +342,8 @@ class TableRunner:
         run, evaluated, ran = job.run, set(), False
         for config, row in job.users:
             report = config.evaluation_file(row)
-            if report in evaluated or run_state(self.runs, config, row, job.seed).status == "done":
+            status = run_state(self.runs, config, row, job.seed, self.results).status
+            if report in evaluated or status == "done":
                 evaluated.add(report)
                 continue
             ran = True
@@ -343,6 +357,8 @@ class TableRunner:
                              run / "evaluate.log")  # fmt: skip
                 return
             stamp_evaluation(config, row, job.seed, run)
+            if self.results is not None:
+                archive_run(self.results, config, row, job.seed, run)
             evaluated.add(report)
             self.say(f"{job.name}: done ({run / report})")
         if ran:
@@ -395,18 +411,46 @@ def _take_lock(run: Path) -> bool:
 # --- outputs and commands -------------------------------------------------------------
 
 
-def write_table(config: TableConfig, runs: Path, out: Path | None) -> tuple[Path, ...]:
-    """OUT.md, OUT.json and OUT.png from the finished evaluations."""
+def write_table(config: TableConfig, runs: Path, out: Path | None, results: Path | None = None,
+                force: bool = False) -> tuple[Path, ...]:  # fmt: skip
+    """OUT.md, OUT.json and OUT.png from the finished evaluations (after copying each
+    finished run's results into ``results``). Refuses (`ExperimentConfigError`) to replace
+    an OUT.json that lists more finished runs than are found now, unless ``force``."""
     from viewers.table_plot import plot_table
 
     out = out if out is not None else DEFAULT_TABLES / config.name
     out.parent.mkdir(parents=True, exist_ok=True)
-    table = aggregate(config, finished_evaluations(runs, config), finished_costs(runs, config))
+    if results is not None:
+        archive_finished(runs, config, results)
+    table = aggregate(config, finished_evaluations(runs, config, results),
+                      finished_costs(runs, config, results))  # fmt: skip
     paths = (out.with_suffix(".md"), out.with_suffix(".json"), out.with_suffix(".png"))
+    listed = _finished_runs_listed(paths[1])
+    found = table["cost"]["finished_runs"]
+    if listed > found and not force:
+        where = runs if results is None else f"{runs} or {results}"
+        raise ExperimentConfigError(
+            f"{paths[1]} lists {listed} finished runs, {where} holds {found}: not replaced "
+            "(--force replaces it)"
+        )
     write_text_atomic(paths[0], table_markdown(table))
     write_text_atomic(paths[1], json.dumps(table, indent=2) + "\n")
     plot_table(table, paths[2])
     return paths
+
+
+def _finished_runs_listed(path: Path) -> int:
+    """How many finished (row, seed) runs a table JSON lists (0 when it is unreadable)."""
+    try:
+        table = json.loads(path.read_text(encoding="utf-8"))
+        return sum(len(row["seeds"]) for row in table["rows"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
+
+
+def _say(lock: threading.Lock, line: str) -> None:
+    with lock:  # one whole line at a time from the job threads
+        print(line, flush=True)
 
 
 def _raise_on_sigterm(signum, frame):
@@ -432,13 +476,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     configs = _load_all(args.config)
     for config in configs:
         check_inputs(config)
-    runner = TableRunner(configs, args.runs, args.jobs, args.threads)
+    runner = TableRunner(configs, args.runs, args.jobs, args.threads, results=args.results)
     previous = signal.signal(signal.SIGTERM, _raise_on_sigterm)  # stop the children too
     try:
         report = runner.run()
     finally:
         signal.signal(signal.SIGTERM, previous)
-    paths = [p for config in configs for p in write_table(config, args.runs, args.out)]
+    paths = [p for config in configs
+             for p in write_table(config, args.runs, args.out, args.results, args.force)]  # fmt: skip
     print(f"trained {len(report['trained'])}, evaluated {len(report['evaluated'])}, "
           f"already finished {len(report['skipped'])}, failed {len(report['failed'])}; "
           f"wrote {', '.join(map(str, paths))}")  # fmt: skip
@@ -447,7 +492,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_status(args: argparse.Namespace) -> int:
     for config in _load_all(args.config):
-        states = table_states(args.runs, config)
+        states = table_states(args.runs, config, args.results)
         counts: dict[str, int] = {}
         for state in states:
             counts[state.status] = counts.get(state.status, 0) + 1
@@ -457,7 +502,9 @@ def cmd_status(args: argparse.Namespace) -> int:
         width = max(len(row.name) for row in config.rows)
         for state in states:
             progress = f"{state.iteration or 0}/{config.iterations}"
-            if not (state.path / TRAINING_STATE).exists():
+            if state.status == "done":
+                progress = f"{config.iterations}/{config.iterations}"
+            elif not (state.path / TRAINING_STATE).exists():
                 progress = "-"
             line = f"{state.row:<{width}}  seed {state.seed:<3} {state.status:<9} {progress:<11}"
             where = state.path.relative_to(args.runs).as_posix()
@@ -469,7 +516,8 @@ def cmd_table(args: argparse.Namespace) -> int:
     if args.out is not None and len(args.config) > 1:
         raise ExperimentConfigError("--out names one table's outputs: give one CONFIG with it")
     for config in _load_all(args.config):
-        paths = write_table(config, args.runs, args.out)
-        done = sum(len(v) for v in finished_evaluations(args.runs, config).values())
+        paths = write_table(config, args.runs, args.out, args.results, args.force)
+        found = finished_evaluations(args.runs, config, args.results)
+        done = sum(len(v) for v in found.values())
         print(f"{config.name}: {done} finished evaluation(s); wrote {', '.join(map(str, paths))}")
     return 0

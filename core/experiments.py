@@ -16,6 +16,12 @@ once. A folder holds the train command's files, plus ``experiment.json`` (the tr
 settings and hash), ``experiment.lock`` while a runner works on it, and one
 ``evaluation-<id>.json`` per set of evaluation settings (the evaluate report, stamped under
 ``"experiment"`` with the training and evaluation hashes and the budget).
+
+Run folders are a cache (gitignored, lost with the machine); what a finished run leaves for
+the record is its *results folder*, ``RESULTS/<data>-<P>p/<model>-<id>/seed<k>/``
+(committed: `archive_run`): the stamped evaluation report, the cost records, the training
+marker and ``metrics.jsonl``. A run whose stamped report is there counts as done whether or
+not its run folder still exists, so a table is never retrained because a machine was.
 """
 
 from __future__ import annotations
@@ -38,6 +44,9 @@ EXPERIMENT_FILE = "experiment.json"
 LOCK_FILE = "experiment.lock"
 COSTS_FILE = "costs.jsonl"  # one line per train / evaluate subprocess: wall and CPU time
 MODEL_DESCRIPTION = "model.json"
+METRICS_FILE = "metrics.jsonl"
+# what a finished run keeps in its results folder besides its evaluation reports
+RESULT_FILES = (EXPERIMENT_FILE, COSTS_FILE, METRICS_FILE)
 
 # Options of ``train`` that the runner sets itself; a table's flags may not give them.
 RUNNER_OPTIONS = (
@@ -509,13 +518,47 @@ def evaluation_stamp(config: TableConfig, row: Row, seed: int) -> dict:
             "evaluation_hash": config.evaluation_hash(row), "iterations": config.iterations}  # fmt: skip
 
 
-def run_state(runs: str | os.PathLike, config: TableConfig, row: Row, seed: int) -> RunState:
+def results_folder(results: str | os.PathLike, config: TableConfig, row: Row, seed: int) -> Path:
+    return Path(results) / config.run_key(row) / f"seed{seed}"
+
+
+def archived_report(
+    results: str | os.PathLike | None, config: TableConfig, row: Row, seed: int
+) -> dict | None:
+    """The run's stamped evaluation report from its results folder, when it is there and
+    carries this table's stamp (training and evaluation hashes, budget); else None."""
+    if results is None:
+        return None
+    report = _read_json(results_folder(results, config, row, seed) / config.evaluation_file(row))
+    if report is None or report.get("experiment") != evaluation_stamp(config, row, seed):
+        return None
+    return report
+
+
+def archive_run(results: str | os.PathLike, config: TableConfig, row: Row, seed: int,
+                run: Path) -> Path:  # fmt: skip
+    """Copy a finished run's stamped evaluation report and `RESULT_FILES` from its run
+    folder into its results folder (each file atomically); returns that folder."""
+    folder = results_folder(results, config, row, seed)
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in (config.evaluation_file(row), *RESULT_FILES):
+        if (run / name).is_file():
+            write_text_atomic(folder / name, (run / name).read_text(encoding="utf-8"))
+    return folder
+
+
+def run_state(runs: str | os.PathLike, config: TableConfig, row: Row, seed: int,
+              results: str | os.PathLike | None = None) -> RunState:  # fmt: skip
+    """What the (row, seed) run holds; ``done`` also when only its results folder (under
+    ``results``) holds its stamped report (``detail`` then names that folder)."""
     run = run_folder(runs, config, row, seed)
     iteration = trained_iteration(run)
 
     def state(status: str, detail: str = "") -> RunState:
         return RunState(row.name, seed, run, status, iteration, detail)
 
+    if archived_report(results, config, row, seed) is not None:
+        return state("done", f"results in {results_folder(results, config, row, seed)}")
     marker = _read_json(run / EXPERIMENT_FILE)
     if marker is None and (run / TRAINING_STATE).exists():
         return state("conflict", f"{run} holds a run the experiment runner did not start")
@@ -542,8 +585,10 @@ def run_state(runs: str | os.PathLike, config: TableConfig, row: Row, seed: int)
     return state("missing")
 
 
-def table_states(runs: str | os.PathLike, config: TableConfig) -> list[RunState]:
-    return [run_state(runs, config, row, seed) for row in config.rows for seed in config.seeds]
+def table_states(runs: str | os.PathLike, config: TableConfig,
+                 results: str | os.PathLike | None = None) -> list[RunState]:  # fmt: skip
+    return [run_state(runs, config, row, seed, results) for row in config.rows
+            for seed in config.seeds]  # fmt: skip
 
 
 def write_marker(config: TableConfig, row: Row, seed: int, run: Path) -> None:
@@ -567,27 +612,55 @@ def stamp_evaluation(config: TableConfig, row: Row, seed: int, run: Path) -> Pat
     return final
 
 
+def _finished_folders(runs, config, results):
+    """(row name, seed, folder holding its stamped report) of every finished run: the
+    results folder where it holds the report, else the run folder."""
+    for state in table_states(runs, config, results):
+        if state.status != "done":
+            continue
+        row = config.row(state.row)
+        archived = archived_report(results, config, row, state.seed) is not None
+        yield (
+            state.row,
+            state.seed,
+            (results_folder(results, config, row, state.seed) if archived else state.path),
+        )
+
+
 def finished_evaluations(
-    runs: str | os.PathLike, config: TableConfig
+    runs: str | os.PathLike, config: TableConfig, results: str | os.PathLike | None = None
 ) -> dict[str, dict[int, dict]]:
     """The stamped evaluation reports of the table's finished runs: row → seed → report."""
     found: dict[str, dict[int, dict]] = {row.name: {} for row in config.rows}
-    for state in table_states(runs, config):
-        if state.status == "done":
-            report = _read_json(state.path / config.evaluation_file(config.row(state.row)))
-            if report is not None:
-                found[state.row][state.seed] = report
+    for name, seed, folder in _finished_folders(runs, config, results):
+        report = _read_json(folder / config.evaluation_file(config.row(name)))
+        if report is not None:
+            found[name][seed] = report
     return found
 
 
-def finished_costs(runs: str | os.PathLike, config: TableConfig) -> dict[str, dict[int, dict]]:
+def finished_costs(
+    runs: str | os.PathLike, config: TableConfig, results: str | os.PathLike | None = None
+) -> dict[str, dict[int, dict]]:
     """`run_costs` of the table's finished runs that have them: row → seed → costs."""
     found: dict[str, dict[int, dict]] = {row.name: {} for row in config.rows}
-    for state in table_states(runs, config):
-        costs = run_costs(state.path) if state.status == "done" else None
+    for name, seed, folder in _finished_folders(runs, config, results):
+        costs = run_costs(folder)
         if costs is not None:
-            found[state.row][state.seed] = costs
+            found[name][seed] = costs
     return found
+
+
+def archive_finished(
+    runs: str | os.PathLike, config: TableConfig, results: str | os.PathLike
+) -> list[Path]:
+    """`archive_run` for every finished run whose results folder lacks its report."""
+    done = []
+    for state in table_states(runs, config, results):
+        row = config.row(state.row)
+        if state.status == "done" and archived_report(results, config, row, state.seed) is None:
+            done.append(archive_run(results, config, row, state.seed, state.path))
+    return done
 
 
 # --- aggregation and rendering --------------------------------------------------------

@@ -25,6 +25,7 @@ from core.experiments import (
     finished_costs,
     finished_evaluations,
     load_table,
+    results_folder,
     run_costs,
     run_folder,
     summarise,
@@ -315,10 +316,11 @@ def fake_main(tmp_path, monkeypatch):
     return (sys.executable, str(script)), read_calls
 
 
-def _runner(config, runs, main, jobs=2):
+def _runner(config, runs, main, jobs=2, results=None):
     from cli.experiment import TableRunner
 
-    return TableRunner(config, runs, jobs=jobs, threads=1, main=main, say=lambda line: None)
+    return TableRunner(config, runs, jobs=jobs, threads=1, main=main, say=lambda line: None,
+                       results=results)  # fmt: skip
 
 
 def _mtimes(folder: Path) -> dict[Path, int]:
@@ -424,6 +426,46 @@ SHARING = TABLE.replace('title = "A tiny table"', 'title = "Another table"').rep
 )
 
 
+def test_finished_runs_are_kept_in_results_and_count_without_their_run_folders(tmp_path, fake_main):
+    import shutil
+
+    from cli.experiment import write_table as write_outputs
+
+    main, calls = fake_main
+    config = load_table(write_table(tmp_path))
+    runs, results, out = tmp_path / "runs", tmp_path / "results", tmp_path / "out" / "tiny"
+    _runner(config, runs, main, results=results).run()
+    calls()
+    small = config.rows[0]
+    kept = results_folder(results, config, small, 1)
+    assert sorted(p.name for p in kept.iterdir()) == sorted(
+        [config.evaluation_file(small), "costs.jsonl", "experiment.json", "metrics.jsonl"]
+    )
+    run = run_folder(runs, config, small, 1)
+    for name in ("costs.jsonl", "metrics.jsonl", config.evaluation_file(small)):
+        assert (kept / name).read_bytes() == (run / name).read_bytes()
+    first = json.loads(write_outputs(config, runs, out, results)[1].read_text())
+    shutil.rmtree(runs)  # the machine is gone; the committed results are not
+    states = table_states(runs, config, results)
+    assert [s.status for s in states] == ["done"] * 4
+    assert all(str(results) in s.detail for s in states)
+    assert table_states(runs, config) == [
+        s.__class__(s.row, s.seed, s.path, "missing") for s in states
+    ]
+    again = _runner(config, runs, main, results=results).run()
+    assert sorted(again["skipped"]) == ["other/seed0", "other/seed1", "small/seed0",
+                                              "small/seed1"]  # fmt: skip
+    assert calls() == []
+    second = json.loads(write_outputs(config, runs, out, results)[1].read_text())
+    assert second["rows"] == first["rows"] and second["cost"] == first["cost"]
+    # without the results, the table would lose its rows: it is not replaced
+    with pytest.raises(ExperimentConfigError, match=r"tiny.json lists 4 finished runs, .* holds 0"):
+        write_outputs(config, runs, out)
+    assert json.loads(out.with_suffix(".json").read_text()) == second
+    emptied = json.loads(write_outputs(config, runs, out, force=True)[1].read_text())
+    assert emptied["cost"]["finished_runs"] == 0
+
+
 def test_tables_that_share_a_row_train_it_once_and_evaluate_it_per_setting(tmp_path, fake_main):
     main, calls = fake_main
     first = load_table(write_table(tmp_path))
@@ -523,7 +565,8 @@ def test_a_tiny_table_end_to_end_with_an_interruption(tmp_path):
     path = write_table(tmp_path, text)
     runs, out = tmp_path / "runs", tmp_path / "out" / "tiny"
     command = [sys.executable, str(ROOT / "main.py"), "experiment", "run", str(path),
-               "--runs", str(runs), "--out", str(out), "--jobs", "1"]  # fmt: skip
+               "--runs", str(runs), "--out", str(out), "--jobs", "1",
+               "--results", str(tmp_path / "results")]  # fmt: skip
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     first = subprocess.Popen(command, env=env, start_new_session=True,
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
