@@ -34,10 +34,12 @@ refused (`EvaluationError`, naming both).
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import torch
 
+from core.data.cache import file_sha256
 from core.data.dataset import MotionDataset
 from core.memorisation import memorisation_summary, nearest_training_distances
 from core.metrics import (
@@ -217,6 +219,15 @@ def _set_metrics(
     return result
 
 
+def _weights_sha256(recognizer) -> str | None:
+    """sha256 of the recogniser's weights file (None: none given, or built in memory), so
+    that reports made with a recogniser retrained elsewhere can be told apart."""
+    source = getattr(recognizer, "source", None)
+    if not source or not Path(source).is_file():
+        return None
+    return file_sha256(source)
+
+
 def evaluate(
     sampler,
     recognizer: TrainedRecognizer,
@@ -320,11 +331,13 @@ def evaluate(
         "generator": getattr(sampler, "source", "") or "(in memory)",
         "recognizer": recognizer.source or "(in memory)",
         "recognizer_test_accuracy": recognizer.info.get("test_accuracy"),
+        "recognizer_sha256": _weights_sha256(recognizer),
         "single_person_recognizer": (
             None
             if single_person_recognizer is None
             else single_person_recognizer.source or "(in memory)"
         ),  # fmt: skip
+        "single_person_recognizer_sha256": _weights_sha256(single_person_recognizer),
         "dataset": real.name,
         "dataset_hash": dataset_hash(real),
         "persons": int(sampler.persons),

@@ -1,6 +1,7 @@
 """The ST-GCN recogniser, its training / files, and the evaluation (tiny configs only)."""
 
 import argparse
+import hashlib
 import json
 
 import numpy as np
@@ -340,6 +341,9 @@ def test_cli_evaluate_writes_the_report(monkeypatch, split, trained, tmp_path, c
     result = json.loads(out.read_text())
     assert result["sizes"]["generated"] == 40 and result["real_split"] == "test"
     assert "| Generated |" in printed and f"wrote {out}" in printed
+    # the weights the scores came from, so that a retrained recogniser is told apart
+    assert result["recognizer_sha256"] == hashlib.sha256(open(trained[0], "rb").read()).hexdigest()
+    assert result["single_person_recognizer_sha256"] is None  # 1P: "auto" gives none
 
 
 def test_cli_train_recognizer_writes_the_default_named_files(monkeypatch, split, tmp_path, capsys):
