@@ -723,10 +723,25 @@ def aggregate(
         "real": {m.key: summarise(_metric_values(every, "real", m)) for m in metrics},
         "rows": rows,
     }
+    table["recognizers"] = _recognizers_used(every)
     table["cost"] = _cost_summary([c for row in costs.values() for c in row.values()])
     table["cost"]["finished_runs"] = sum(len(r["seeds"]) for r in rows)
     table["orderings"] = orderings(table)
     return table
+
+
+def _recognizers_used(reports: list[dict]) -> list[dict]:
+    """Each (recogniser, single-person recogniser) pair of weights the reports were scored
+    with (by sha256; None in reports from before it was recorded), and how many reports
+    used it: more than one pair means the runs are not comparable as they are."""
+    names = ("recognizer", "recognizer_sha256", "single_person_recognizer",
+             "single_person_recognizer_sha256")  # fmt: skip
+    used: dict[tuple, dict] = {}
+    for report in reports:
+        pair = {name: report.get(name) for name in names}
+        entry = used.setdefault(tuple(pair.values()), {**pair, "reports": 0})
+        entry["reports"] += 1
+    return list(used.values())
 
 
 def _cost_summary(costs: list[dict]) -> dict:
@@ -861,6 +876,14 @@ def table_markdown(table: dict) -> str:
             f"evaluation {cost['evaluate_cpu_h']:.2f} CPU-hours, recorded for "
             f"{cost['recorded_runs']} of {cost['finished_runs']} finished runs (a run another "
             f"table shares is counted in each), on {', '.join(cost['cpus']) or 'an unnamed CPU'}.",
+            "",
+        ]
+    known = [r for r in table.get("recognizers", []) if r["recognizer_sha256"]]
+    if len(known) > 1:
+        lines += [
+            f"**Warning:** the finished runs were scored with {len(known)} different recogniser "
+            "files (sha256 in the JSON, `recognizers`): a recogniser retrained on another "
+            "machine is not the same one, so their rows are not comparable as they are.",
             "",
         ]
     lines += _orderings_markdown(table)

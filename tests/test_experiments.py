@@ -201,6 +201,26 @@ def test_aggregate_over_seeds_against_numpy(tmp_path):
     assert table["real"]["accuracy"]["mean"] == pytest.approx(99.0)
     assert table["real"]["fid_w"]["std"] == 0.0
     assert json.loads(json.dumps(table)) == table  # JSON as it is
+    assert table["recognizers"] == [{"recognizer": None, "recognizer_sha256": None,
+                                     "single_person_recognizer": None,
+                                     "single_person_recognizer_sha256": None, "reports": 2}]  # fmt: skip
+    assert "Warning" not in table_markdown(table)
+
+
+def test_runs_scored_with_different_recogniser_files_are_flagged(tmp_path):
+    config = load_table(write_table(tmp_path))
+    reports = [fake_report(0.5, 9.0), fake_report(0.6, 9.5), fake_report(0.4, 8.0)]
+    for report, digest in zip(reports, ["a" * 64, "a" * 64, "b" * 64], strict=True):
+        report.update(recognizer="rec.safetensors", recognizer_sha256=digest)
+    same = aggregate(config, {"small": {0: reports[0], 1: reports[1]}})
+    assert [r["reports"] for r in same["recognizers"]] == [2]
+    assert "Warning" not in table_markdown(same)
+    mixed = aggregate(config, {"small": {0: reports[0], 1: reports[1]}, "other": {0: reports[2]}})
+    assert sorted(r["recognizer_sha256"][0] + str(r["reports"]) for r in mixed["recognizers"]) == [
+        "a2",
+        "b1",
+    ]
+    assert "scored with 2 different recogniser files" in table_markdown(mixed)
 
 
 def _finished_run(runs: Path, config, row, seed: int, report: dict) -> Path:
