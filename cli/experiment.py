@@ -57,6 +57,7 @@ MAIN_COMMAND = (sys.executable, str(ROOT / "main.py"))
 DEFAULT_RUNS = Path("runs") / "experiments"  # gitignored
 DEFAULT_TABLES = Path("docs") / "tables"
 DEFAULT_RESULTS = Path("experiments") / "results"  # committed: what finished runs leave
+PREREQUISITES_FOLDER = "_prerequisites"  # under RUNS: logs and costs of the inputs made
 RUN_FAILED = 1
 # named specs that are not files
 NAMED_RECOGNIZERS = ("default", "auto", "none")
@@ -137,26 +138,55 @@ def check_train_argv(argv: list[str], expected: dict) -> None:
         refuse(str(exc))
 
 
+def check_command_argv(argv: tuple[str, ...]) -> None:
+    """Parse ``argv`` (a ``prepare`` or ``train-recognizer`` line) as ``main.py`` would;
+    raise ``ValueError`` with its message."""
+    from cli.commands import add_subcommands
+
+    def refuse(message: str):
+        raise ValueError(message)
+
+    parser = argparse.ArgumentParser(prog="main.py")
+    sub = parser.add_subparsers(dest="command")
+    add_subcommands(sub)
+    command = sub.choices[argv[0]]
+    command.allow_abbrev = False
+    parser.error = refuse  # type: ignore[method-assign]
+    command.error = refuse  # type: ignore[method-assign]
+    parser.parse_args(list(argv))
+
+
 def load_checked(path: str | os.PathLike) -> TableConfig:
-    return load_table(path, check_train=check_train_argv)
+    config = load_table(path, check_train=check_train_argv)
+    for index, prerequisite in enumerate(config.prerequisites):
+        try:
+            check_command_argv(prerequisite.argv)
+        except ValueError as exc:
+            raise ExperimentConfigError(
+                f"{config.path}: prerequisites[{index}].command: {exc}"
+            ) from None
+    return config
 
 
 def check_inputs(config: TableConfig) -> None:
-    """The data and recogniser files a run needs exist (checked before anything starts)."""
-    if config.data != "synthetic" and not Path(config.data.split(":")[0]).exists():
+    """The data and recogniser files a run needs exist, or a prerequisite of the table
+    makes them (checked before anything starts)."""
+    made = {Path(p.output) for p in config.prerequisites}
+    data = Path(config.data.split(":")[0])
+    if config.data != "synthetic" and not data.exists() and data not in made:
         raise ExperimentConfigError(
-            f"{config.path}: data.data: {config.data} does not exist (see docs/paper-tables.md "
-            "for the command that prepares it)"
+            f"{config.path}: data.data: {config.data} does not exist and no prerequisite "
+            "makes it (see docs/paper-tables.md for the command that prepares it)"
         )
     specs = [("evaluation.single_person_recognizer", config.evaluation.single_person_recognizer)]
     for index, row in enumerate(config.rows):
         field = "evaluation.recognizer" if row.recognizer is None else f"rows[{index}].recognizer"
         specs.append((field, config.recognizer_of(row)))
     for field, spec in specs:
-        if spec not in NAMED_RECOGNIZERS and not Path(spec).is_file():
+        if spec not in NAMED_RECOGNIZERS and not Path(spec).is_file() and Path(spec) not in made:
             raise ExperimentConfigError(
-                f"{config.path}: {field}: recogniser {spec} does not exist (see "
-                "docs/paper-tables.md for the command that trains it)"
+                f"{config.path}: {field}: recogniser {spec} does not exist and no prerequisite "
+                "makes it (see docs/paper-tables.md for the command that trains it)"
             )
 
 
@@ -229,7 +259,30 @@ class TableRunner:
                 job.statuses.append(state.status)
         return list(found.values())
 
+    def make_prerequisites(self) -> bool:
+        """Run each table's prerequisite commands whose output does not exist yet, in
+        order (their logs and costs go under RUNS/_prerequisites); False when one failed."""
+        folder = self.runs / PREREQUISITES_FOLDER
+        seen: set[str] = set()
+        for config in self.configs:
+            for prerequisite in config.prerequisites:
+                if prerequisite.output in seen or Path(prerequisite.output).exists():
+                    seen.add(prerequisite.output)
+                    continue
+                seen.add(prerequisite.output)
+                folder.mkdir(parents=True, exist_ok=True)
+                log = folder / (Path(prerequisite.output).name + ".log")
+                self.say(f"{prerequisite.output}: making it for {config.name} "
+                         f"(main.py {shlex.join(prerequisite.argv)}); log {log}")  # fmt: skip
+                code = self._call(list(prerequisite.argv), log)
+                if code != 0 or not Path(prerequisite.output).exists():
+                    self._failed(prerequisite.output, f"exited with status {code}", log)
+                    return False
+        return True
+
     def run(self) -> dict[str, list[str]]:
+        if not self.make_prerequisites():
+            return self.report
         todo, elsewhere = [], 0
         for job in self.jobs_to_do():
             if all(status == "done" for status in job.statuses):

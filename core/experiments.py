@@ -53,6 +53,8 @@ RUNNER_OPTIONS = (
     "--data", "--persons", "--model", "--out", "--resume", "--iterations", "--seed", "--threads",
 )  # fmt: skip
 REAL_SPLITS = ("test", "train")
+# ``main.py`` commands a table may run to make its inputs (``[[prerequisites]]``)
+PREREQUISITE_COMMANDS = ("prepare", "train-recognizer")
 NAME_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*")
 # the paper's columns a row may quote, in the order the tables print them
 PAPER_COLUMNS = {
@@ -116,6 +118,15 @@ class Row:
 
 
 @dataclass(frozen=True)
+class Prerequisite:
+    """An input of the table's runs (a prepared cache, a recogniser) and the ``main.py``
+    command that makes it; ``argv`` writes ``output`` (its ``--out``) and nothing else."""
+
+    output: str
+    argv: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class TableConfig:
     """A parsed table file. ``name`` is the file's stem; it names the runs' folder."""
 
@@ -131,6 +142,7 @@ class TableConfig:
     rows: tuple[Row, ...]
     paper_source: str = ""
     budget_note: str = ""
+    prerequisites: tuple[Prerequisite, ...] = ()
 
     def row(self, name: str) -> Row:
         for row in self.rows:
@@ -286,12 +298,15 @@ class _Fields:
             self.fail(key, "expected a non-empty string")
         return value
 
-    def flags(self, key: str) -> tuple[str, ...]:
-        value = self.get(key, str, "", "a string of command-line flags")
+    def command_line(self, key: str, default=...) -> tuple[str, ...]:
+        value = self.get(key, str, default, "a string of command-line arguments")
         try:
-            tokens = tuple(shlex.split(value))
+            return tuple(shlex.split(value))
         except ValueError as exc:
-            self.fail(key, f"cannot split {value!r} into flags ({exc})")
+            self.fail(key, f"cannot split {value!r} into arguments ({exc})")
+
+    def flags(self, key: str) -> tuple[str, ...]:
+        tokens = self.command_line(key, "")
         for token in tokens:
             option = token.split("=", 1)[0]
             if option in RUNNER_OPTIONS:
@@ -331,7 +346,9 @@ def load_table(path: str | os.PathLike, check_train: TrainCheck | None = None) -
     except tomllib.TOMLDecodeError as exc:
         raise ExperimentConfigError(f"{path}: not valid TOML ({exc})") from None
     top = _Fields(path, "", raw)
-    top.check_keys(("title", "paper_source", "data", "training", "evaluation", "rows"))
+    top.check_keys(
+        ("title", "paper_source", "data", "training", "evaluation", "rows", "prerequisites")
+    )
     data = _Fields(path, "data", top.get("data", dict, what="a table [data]"))
     data.check_keys(("data", "persons"))
     training = _Fields(path, "training", top.get("training", dict, what="a table [training]"))
@@ -378,6 +395,10 @@ def load_table(path: str | os.PathLike, check_train: TrainCheck | None = None) -
         rows=tuple(rows),
         paper_source=top.text("paper_source", ""),
         budget_note=training.text("budget_note", ""),
+        prerequisites=tuple(
+            _read_prerequisite(_Fields(path, f"prerequisites[{index}]", raw))
+            for index, raw in enumerate(top.get("prerequisites", list, [], "a list of tables"))
+        ),
     )
     if any(row.paper for row in rows) and not config.paper_source:
         top.fail("paper_source", "missing field (a string naming where the paper's numbers are)")
@@ -393,6 +414,20 @@ def load_table(path: str | os.PathLike, check_train: TrainCheck | None = None) -
             except ValueError as exc:
                 raise ExperimentConfigError(f"{path}: {where}: {exc}") from None
     return config
+
+
+def _read_prerequisite(fields: _Fields) -> Prerequisite:
+    fields.check_keys(("output", "command"))
+    output = fields.text("output")
+    argv = fields.command_line("command")
+    if not argv or argv[0] not in PREREQUISITE_COMMANDS:
+        fields.fail("command", f"expected a main.py command line starting with one of "
+                    f"{', '.join(PREREQUISITE_COMMANDS)}, got {shlex.join(argv)!r}")  # fmt: skip
+    outs = [argv[i + 1] for i, arg in enumerate(argv[:-1]) if arg == "--out"]
+    if outs != [output]:
+        fields.fail("command", f"expected exactly one '--out {output}' (the output), got "
+                    f"{shlex.join(argv)!r}")  # fmt: skip
+    return Prerequisite(output=output, argv=argv)
 
 
 def _read_row(fields: _Fields) -> Row:

@@ -469,8 +469,9 @@ def train_recognizer(
         "log": log,
     }
     text = json.dumps(info, indent=2) + "\n"  # before any file is written: all or nothing
-    save_tensors(path, model.state_dict(), {"format": RECOGNIZER_FORMAT})
+    # the description first: weights on disk mean a complete recogniser
     write_text_atomic(path.with_suffix(".json"), text)
+    save_tensors(path, model.state_dict(), {"format": RECOGNIZER_FORMAT})
     return info
 
 

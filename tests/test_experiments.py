@@ -309,6 +309,15 @@ FAKE_MAIN = textwrap.dedent(
         (out / "training_state.safetensors").write_bytes(b"-")
         (out / "model.json").write_text(json.dumps({"iteration": stop}))
         sys.exit(1 if stop < budget else 0)
+    if argv[0] in ("prepare", "train-recognizer"):
+        if os.environ.get("FAKE_PREREQUISITE_FAIL"):
+            sys.exit(3)
+        out = Path(value("--out"))
+        if argv[0] == "prepare":
+            out.mkdir(parents=True)
+        else:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_bytes(b"weights")
     if argv[0] == "evaluate":
         seed = int(Path(value("--checkpoint")).parent.name.removeprefix("seed"))
         section = {"accuracy": 0.5 + 0.1 * seed, "fid_w": 3.0 + seed, "fid_m": 6.0, "fid_a": None,
@@ -486,6 +495,77 @@ def test_finished_runs_are_kept_in_results_and_count_without_their_run_folders(t
     assert emptied["cost"]["finished_runs"] == 0
 
 
+def _with_prerequisites(tmp_path: Path) -> str:
+    cache, weights = tmp_path / "made" / "cache", tmp_path / "made" / "rec.safetensors"
+    return (
+        TABLE.replace('data = "synthetic"', f'data = "{cache}"')
+        .replace('recognizer = "default"', f'recognizer = "{weights}"')
+        .replace(
+            "[[rows]]",
+            f"""[[prerequisites]]
+output = "{cache}"
+command = "prepare --dataset bvh --source {tmp_path} --out {cache}"
+
+[[prerequisites]]
+output = "{weights}"
+command = "train-recognizer --data {cache} --persons 1 --threads 1 --out {weights}"
+
+[[rows]]""",
+            1,
+        )
+    )
+
+
+def test_prerequisites_are_made_once_before_any_run(tmp_path, fake_main, monkeypatch):
+    from cli.experiment import check_inputs, load_checked
+
+    main, calls = fake_main
+    config = load_checked(write_table(tmp_path, _with_prerequisites(tmp_path)))
+    assert [p.argv[0] for p in config.prerequisites] == ["prepare", "train-recognizer"]
+    check_inputs(config)  # missing, but made by the prerequisites
+    runs = tmp_path / "runs"
+    monkeypatch.setenv("FAKE_PREREQUISITE_FAIL", "1")
+    report = _runner(config, runs, main).run()
+    assert report["failed"] == [config.prerequisites[0].output] and report["trained"] == []
+    assert [c[0] for c in calls()] == ["prepare"]  # nothing after the failed one
+    monkeypatch.delenv("FAKE_PREREQUISITE_FAIL")
+    report = _runner(config, runs, main).run()
+    made = [c[0] for c in calls()]
+    assert made[:2] == ["prepare", "train-recognizer"] and "prepare" not in made[2:]
+    assert len(report["trained"]) == 4 and report["failed"] == []
+    assert (tmp_path / "made" / "rec.safetensors").read_bytes() == b"weights"
+    costs = (runs / "_prerequisites" / "costs.jsonl").read_text().splitlines()
+    assert [json.loads(line)["command"] for line in costs] == ["prepare", "prepare",
+                                                               "train-recognizer"]  # fmt: skip
+    (tmp_path / "made" / "rec.safetensors").unlink()  # only the missing one is made again
+    _runner(config, runs, main).run()
+    assert [c[0] for c in calls()] == ["train-recognizer"]
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ("command = \"prepare", "command = \"sample", r"prerequisites\[0\]\.command: expected a "
+         r"main.py command line starting with one of prepare, train-recognizer"),
+        ("--out {cache}\"", "--out elsewhere\"", r"prerequisites\[0\]\.command: expected "
+         r"exactly one '--out .*cache' \(the output\)"),
+        ("--persons 1 --threads", "--persons 1 --thread", r"prerequisites\[1\]\.command: "
+         r"unrecognized arguments: --thread"),
+        ('output = "{weights}"', 'output = 3', r"prerequisites\[1\]\.output: expected a string"),
+    ],
+)  # fmt: skip
+def test_bad_prerequisites_name_the_file_and_the_field(tmp_path, old, new, message):
+    from cli.experiment import load_checked
+
+    cache, weights = tmp_path / "made" / "cache", tmp_path / "made" / "rec.safetensors"
+    old, new = (t.format(cache=cache, weights=weights) for t in (old, new))
+    text = _with_prerequisites(tmp_path)
+    assert old in text
+    path = write_table(tmp_path, text.replace(old, new))
+    with pytest.raises(ExperimentConfigError, match=rf"^{path}: {message}"):
+        load_checked(path)
+
+
 def test_tables_that_share_a_row_train_it_once_and_evaluate_it_per_setting(tmp_path, fake_main):
     main, calls = fake_main
     first = load_table(write_table(tmp_path))
@@ -533,7 +613,8 @@ def test_experiment_commands_report_bad_tables_in_one_line(tmp_path, capsys):
     assert main.main(["experiment", "run", str(missing), "--runs", str(tmp_path / "runs")]) == 2
     assert capsys.readouterr().err.strip().splitlines() == [
         f"error: {missing}: evaluation.recognizer: recogniser no/such.safetensors does not "
-        "exist (see docs/paper-tables.md for the command that trains it)"
+        "exist and no prerequisite makes it (see docs/paper-tables.md for the command that "
+        "trains it)"
     ]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml", "missing.toml"]
     good = write_table(tmp_path)
