@@ -86,6 +86,9 @@ def add_experiment_subcommand(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--out", type=Path, default=None, help=out_help)
     r.add_argument("--results", type=Path, default=DEFAULT_RESULTS, help=results_help)
     r.add_argument("--force", action="store_true", help=force_help)
+    r.add_argument("--rows", type=_row_names, default=None, metavar="NAME[,NAME...]",
+                   help="train and evaluate only these rows, in this order (the table is "
+                   "still written whole)")  # fmt: skip
     r.set_defaults(func=cmd_run)
 
     s = actions.add_parser("status", help="which rows and seeds are done, running, missing")
@@ -227,10 +230,21 @@ class TableRunner:
 
     def __init__(self, configs: TableConfig | list[TableConfig], runs: Path, jobs: int = 1,
                  threads: int | None = 1, main: tuple[str, ...] = MAIN_COMMAND,
-                 say=None, results: Path | None = None) -> None:  # fmt: skip
+                 say=None, results: Path | None = None,
+                 rows: tuple[str, ...] | None = None) -> None:  # fmt: skip
         self.configs = [configs] if isinstance(configs, TableConfig) else list(configs)
         self.runs, self.jobs, self.threads = Path(runs), jobs, threads
         self.results = None if results is None else Path(results)
+        self.rows = rows  # None: every row, in table order
+        if rows is not None:
+            known = {row.name for config in self.configs for row in config.rows}
+            unknown = [name for name in rows if name not in known]
+            if unknown:
+                names = ", ".join(c.name for c in self.configs)
+                raise ExperimentConfigError(
+                    f"--rows: {', '.join(unknown)}: no such row in {names} (rows: "
+                    f"{', '.join(sorted(known))})"
+                )
         self.main, self.say = tuple(main), say or functools.partial(_say, threading.Lock())
         self.report: dict[str, list[str]] = {"trained": [], "evaluated": [], "skipped": [],
                                              "failed": []}  # fmt: skip
@@ -257,7 +271,15 @@ class TableRunner:
                     )
                 job.users.append((config, row))
                 job.statuses.append(state.status)
-        return list(found.values())
+        jobs = list(found.values())
+        if self.rows is None:
+            return jobs
+        order = {name: index for index, name in enumerate(self.rows)}
+
+        def first_chosen(job: _Job) -> int:
+            return min(order.get(row.name, len(order)) for _, row in job.users)
+
+        return sorted((j for j in jobs if first_chosen(j) < len(order)), key=first_chosen)
 
     def make_prerequisites(self) -> bool:
         """Run each table's prerequisite commands whose output does not exist yet, in
@@ -506,6 +528,13 @@ def _say(lock: threading.Lock, line: str) -> None:
         print(line, flush=True)
 
 
+def _row_names(text: str) -> tuple[str, ...]:
+    names = tuple(name.strip() for name in text.split(",") if name.strip())
+    if not names:
+        raise argparse.ArgumentTypeError("expected row names separated by commas")
+    return names
+
+
 def _raise_on_sigterm(signum, frame):
     raise SystemExit(128 + signum)
 
@@ -529,7 +558,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     configs = _load_all(args.config)
     for config in configs:
         check_inputs(config)
-    runner = TableRunner(configs, args.runs, args.jobs, args.threads, results=args.results)
+    runner = TableRunner(configs, args.runs, args.jobs, args.threads, results=args.results,
+                         rows=args.rows)  # fmt: skip
     previous = signal.signal(signal.SIGTERM, _raise_on_sigterm)  # stop the children too
     try:
         report = runner.run()

@@ -345,11 +345,11 @@ def fake_main(tmp_path, monkeypatch):
     return (sys.executable, str(script)), read_calls
 
 
-def _runner(config, runs, main, jobs=2, results=None):
+def _runner(config, runs, main, jobs=2, results=None, rows=None):
     from cli.experiment import TableRunner
 
     return TableRunner(config, runs, jobs=jobs, threads=1, main=main, say=lambda line: None,
-                       results=results)  # fmt: skip
+                       results=results, rows=rows)  # fmt: skip
 
 
 def _mtimes(folder: Path) -> dict[Path, int]:
@@ -493,6 +493,26 @@ def test_finished_runs_are_kept_in_results_and_count_without_their_run_folders(t
     assert json.loads(out.with_suffix(".json").read_text()) == second
     emptied = json.loads(write_outputs(config, runs, out, force=True)[1].read_text())
     assert emptied["cost"]["finished_runs"] == 0
+
+
+def test_rows_chosen_on_the_command_line_run_alone_and_in_that_order(tmp_path, fake_main):
+    from cli.experiment import TableRunner
+
+    main, calls = fake_main
+    config = load_table(write_table(tmp_path))
+    runs = tmp_path / "runs"
+    report = _runner(config, runs, main, jobs=1, rows=("other", "small")).run()
+    assert report["trained"] == ["other/seed0", "other/seed1", "small/seed0", "small/seed1"]
+    calls()
+    for path in runs.rglob("*"):
+        if path.is_file():
+            path.unlink()
+    report = _runner(config, runs, main, rows=("other",)).run()
+    assert sorted(report["trained"]) == ["other/seed0", "other/seed1"]
+    assert {c[c.index("--model") + 1] for c in calls() if c[0] == "train"} == {"action2motion"}
+    with pytest.raises(ExperimentConfigError, match=r"^--rows: nope: no such row in tiny \(rows: "
+                       r"other, small\)$"):  # fmt: skip
+        TableRunner(config, runs, rows=("nope",))
 
 
 def _with_prerequisites(tmp_path: Path) -> str:
