@@ -45,8 +45,9 @@ LOCK_FILE = "experiment.lock"
 COSTS_FILE = "costs.jsonl"  # one line per train / evaluate subprocess: wall and CPU time
 MODEL_DESCRIPTION = "model.json"
 METRICS_FILE = "metrics.jsonl"
+RUN_DESCRIPTION = "run.json"  # the train command's settings, with the precision it resolved
 # what a finished run keeps in its results folder besides its evaluation reports
-RESULT_FILES = (EXPERIMENT_FILE, COSTS_FILE, METRICS_FILE)
+RESULT_FILES = (EXPERIMENT_FILE, COSTS_FILE, METRICS_FILE, RUN_DESCRIPTION)
 
 # Options of ``train`` that the runner sets itself; a table's flags may not give them.
 RUNNER_OPTIONS = (
@@ -528,8 +529,8 @@ def record_cost(run: Path, argv: list[str], wall_s: float, cpu_s: float | None, 
 
 def run_costs(run: Path) -> dict | None:
     """CPU seconds the run's ``train`` and ``evaluate`` subprocesses used (every attempt,
-    interrupted ones included), their wall time, and the CPU's model name; None when the
-    runner recorded none."""
+    interrupted ones included), their wall time, the CPU's model name and the precision the
+    training ran in (``run.json``; "" when unknown); None when the runner recorded none."""
     try:
         lines = (run / COSTS_FILE).read_text(encoding="utf-8").splitlines()
     except OSError:
@@ -544,6 +545,9 @@ def run_costs(run: Path) -> dict | None:
             totals[f"{cost['command']}_cpu_s"] += float(cost.get("cpu_s") or 0.0)
             totals["wall_s"] += float(cost.get("wall_s") or 0.0)
             totals["cpu"] = str(cost.get("cpu") or totals["cpu"])
+    training = (_read_json(run / RUN_DESCRIPTION) or {}).get("training")
+    resolved = training.get("resolved_precision") if isinstance(training, dict) else None
+    totals["precision"] = str(resolved.get("precision", "")) if isinstance(resolved, dict) else ""
     return totals
 
 
@@ -786,6 +790,7 @@ def _cost_summary(costs: list[dict]) -> dict:
         "evaluate_cpu_h": math.fsum(c["evaluate_cpu_s"] for c in costs) / 3600,
         "recorded_runs": len(costs),
         "cpus": sorted({c["cpu"] for c in costs if c["cpu"]}),
+        "precisions": sorted({c.get("precision", "") for c in costs} - {""}),
     }
 
 
@@ -910,7 +915,9 @@ def table_markdown(table: dict) -> str:
             f"What the finished runs cost: training {cost['train_cpu_h']:.2f} CPU-hours, "
             f"evaluation {cost['evaluate_cpu_h']:.2f} CPU-hours, recorded for "
             f"{cost['recorded_runs']} of {cost['finished_runs']} finished runs (a run another "
-            f"table shares is counted in each), on {', '.join(cost['cpus']) or 'an unnamed CPU'}.",
+            f"table shares is counted in each), on {', '.join(cost['cpus']) or 'an unnamed CPU'}"
+            + (f", trained in {', '.join(cost['precisions'])}" if cost.get("precisions") else "")
+            + ".",
             "",
         ]
     known = [r for r in table.get("recognizers", []) if r["recognizer_sha256"]]

@@ -308,6 +308,8 @@ FAKE_MAIN = textwrap.dedent(
                 log.write(json.dumps({"iteration": iteration}) + "\\n")
         (out / "training_state.safetensors").write_bytes(b"-")
         (out / "model.json").write_text(json.dumps({"iteration": stop}))
+        precision = {"requested": "auto", "precision": "fp32"}
+        (out / "run.json").write_text(json.dumps({"training": {"resolved_precision": precision}}))
         sys.exit(1 if stop < budget else 0)
     if argv[0] in ("prepare", "train-recognizer"):
         if os.environ.get("FAKE_PREREQUISITE_FAIL"):
@@ -377,10 +379,12 @@ def test_runner_trains_and_evaluates_then_retrains_nothing(tmp_path, fake_main):
     table = aggregate(config, finished_evaluations(runs, config), finished_costs(runs, config))
     every = [run_costs(s.path) for s in table_states(runs, config)]
     assert table["cost"]["recorded_runs"] == table["cost"]["finished_runs"] == 4
+    assert table["cost"]["precisions"] == ["fp32"]  # from each run's run.json
     assert table["cost"]["train_cpu_h"] == pytest.approx(
         sum(c["train_cpu_s"] for c in every) / 3600
     )
     assert "What the finished runs cost: training" in table_markdown(table)
+    assert ", trained in fp32." in table_markdown(table)
     before = _mtimes(runs)
     again = _runner(config, runs, main).run()
     assert again["trained"] == again["evaluated"] == []
@@ -468,8 +472,9 @@ def test_finished_runs_are_kept_in_results_and_count_without_their_run_folders(t
     small = config.rows[0]
     kept = results_folder(results, config, small, 1)
     assert sorted(p.name for p in kept.iterdir()) == sorted(
-        [config.evaluation_file(small), "costs.jsonl", "experiment.json", "metrics.jsonl"]
-    )
+        [config.evaluation_file(small), "costs.jsonl", "experiment.json", "metrics.jsonl",
+         "run.json"]
+    )  # fmt: skip
     run = run_folder(runs, config, small, 1)
     for name in ("costs.jsonl", "metrics.jsonl", config.evaluation_file(small)):
         assert (kept / name).read_bytes() == (run / name).read_bytes()
