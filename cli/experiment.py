@@ -582,6 +582,10 @@ def cmd_status(args: argparse.Namespace) -> int:
         summary = ", ".join(f"{n} {status}" for status, n in sorted(counts.items()))
         print(f"{config.name}: {len(states)} runs ({summary}); budget {config.iterations} "
               f"iterations; runs under {args.runs}")  # fmt: skip
+        for prerequisite in config.prerequisites:
+            made = Path(prerequisite.output).exists()
+            print(f"prerequisite {prerequisite.output}: "
+                  + ("present" if made else "missing (run makes it first)"))  # fmt: skip
         width = max(len(row.name) for row in config.rows)
         for state in states:
             progress = f"{state.iteration or 0}/{config.iterations}"

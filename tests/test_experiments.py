@@ -541,7 +541,7 @@ command = "train-recognizer --data {cache} --persons 1 --threads 1 --out {weight
     )
 
 
-def test_prerequisites_are_made_once_before_any_run(tmp_path, fake_main, monkeypatch):
+def test_prerequisites_are_made_once_before_any_run(tmp_path, fake_main, monkeypatch, capsys):
     from cli.experiment import check_inputs, load_checked
 
     main, calls = fake_main
@@ -563,6 +563,13 @@ def test_prerequisites_are_made_once_before_any_run(tmp_path, fake_main, monkeyp
     assert [json.loads(line)["command"] for line in costs] == ["prepare", "prepare",
                                                                "train-recognizer"]  # fmt: skip
     (tmp_path / "made" / "rec.safetensors").unlink()  # only the missing one is made again
+    import main as entry
+
+    assert entry.main(["experiment", "status", str(config.path), "--runs", str(runs),
+                       "--results", str(tmp_path / "results")]) == 0  # fmt: skip
+    printed = capsys.readouterr().out
+    assert f"prerequisite {tmp_path / 'made' / 'cache'}: present" in printed
+    assert f"prerequisite {tmp_path / 'made' / 'rec.safetensors'}: missing (run makes" in printed
     _runner(config, runs, main).run()
     assert [c[0] for c in calls()] == ["train-recognizer"]
 
