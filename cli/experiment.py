@@ -6,9 +6,13 @@ subprocess (``--resume`` where a checkpoint below the budget exists), evaluates 
 trained run with ``main.py evaluate``, then writes the table. The subprocesses' output goes
 to the run folder's ``train.log`` / ``evaluate.log``; the runner prints one line per event.
 A finished run (at the budget, its evaluation stamped with the row's hash) is never
-retrained. ``status`` lists the runs; ``table`` rewrites the Markdown, JSON and figure from
-the finished evaluations only. Bad table files are one-line errors (exit 2) before anything
-is started or written.
+retrained; its results are copied to the committed results folder, where they count as
+finished on a machine that never had the run folder. A table's ``[[prerequisites]]``
+(``prepare`` / ``train-recognizer`` commands) are run first where their outputs are
+missing; ``--rows`` picks rows and their order. ``status`` lists the runs; ``table``
+rewrites the Markdown, JSON and figure from the finished evaluations only, and will not
+replace a table that lists more finished runs than it finds. Bad table files are one-line
+errors (exit 2) before anything is started or written.
 
 Nothing here imports torch at module level; checking a table's flags builds the ``train``
 parser of `cli.commands` (which does).
