@@ -783,6 +783,16 @@ def _recognizers_used(reports: list[dict]) -> list[dict]:
     return list(used.values())
 
 
+def _recognizers_that_changed(used: list[dict]) -> list[str]:
+    """The recogniser paths that scored the reports with more than one set of weights."""
+    digests: dict[str, set[str]] = {}
+    for entry in used:
+        for key in ("recognizer", "single_person_recognizer"):
+            if entry.get(key) and entry.get(f"{key}_sha256"):
+                digests.setdefault(entry[key], set()).add(entry[f"{key}_sha256"])
+    return sorted(path for path, found in digests.items() if len(found) > 1)
+
+
 def _cost_summary(costs: list[dict]) -> dict:
     """CPU hours of training and of evaluation summed over runs, and how many had costs."""
     return {
@@ -920,12 +930,13 @@ def table_markdown(table: dict) -> str:
             + ".",
             "",
         ]
-    known = [r for r in table.get("recognizers", []) if r["recognizer_sha256"]]
-    if len(known) > 1:
+    changed = _recognizers_that_changed(table.get("recognizers", []))
+    if changed:
         lines += [
-            f"**Warning:** the finished runs were scored with {len(known)} different recogniser "
-            "files (sha256 in the JSON, `recognizers`): a recogniser retrained on another "
-            "machine is not the same one, so their rows are not comparable as they are.",
+            f"**Warning:** the finished runs were scored with different weights under the same "
+            f"recogniser path ({', '.join(changed)}; sha256 in the JSON, `recognizers`): a "
+            "recogniser retrained on another machine is not the same one, so their rows are "
+            "not comparable as they are.",
             "",
         ]
     lines += _orderings_markdown(table)

@@ -220,7 +220,13 @@ def test_runs_scored_with_different_recogniser_files_are_flagged(tmp_path):
         "a2",
         "b1",
     ]
-    assert "scored with 2 different recogniser files" in table_markdown(mixed)
+    assert "different weights under the same recogniser path (rec.safetensors;" in (
+        table_markdown(mixed)
+    )
+    # rows scored on purpose with other recognisers (e.g. one per number of persons) are fine
+    reports[2]["recognizer"] = "rec_3p.safetensors"
+    by_rows = aggregate(config, {"small": {0: reports[0]}, "other": {0: reports[2]}})
+    assert len(by_rows["recognizers"]) == 2 and "Warning" not in table_markdown(by_rows)
 
 
 def _finished_run(runs: Path, config, row, seed: int, report: dict) -> Path:
