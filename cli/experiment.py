@@ -39,6 +39,7 @@ from core.experiments import (
     LOCK_FILE,
     TRAINING_STATE,
     ExperimentConfigError,
+    Prerequisite,
     Row,
     TableConfig,
     aggregate,
@@ -113,61 +114,53 @@ def add_experiment_subcommand(sub: argparse._SubParsersAction) -> None:
 # --- checking a table file ------------------------------------------------------------
 
 
-def check_train_argv(argv: list[str], expected: dict) -> None:
-    """Parse ``argv`` (``train ...``) as ``main.py train`` would and check its model flags;
-    raise ``ValueError`` with the train command's own message for what it would refuse, or
-    when the flags change an option the runner sets (``expected``: its values)."""
-    from cli import commands
-    from cli.commands import UsageError, add_subcommands, model_flags_given
-
-    def refuse(message: str):
-        raise ValueError(message)
-
-    parser = argparse.ArgumentParser(prog="main.py")
-    sub = parser.add_subparsers(dest="command")
-    add_subcommands(sub)
-    train = sub.choices["train"]
-    train.allow_abbrev = False  # a table spells its flags out (no hidden --seed as --se)
-    parser.error = refuse  # type: ignore[method-assign]
-    train.error = refuse  # type: ignore[method-assign]
-    args = parser.parse_args(argv)
-    for name, value in expected.items():
-        if getattr(args, name) != value:
-            refuse(f"the flags set --{name}, which the runner sets")
-    if args.resume or args.threads is not None:
-        refuse("the flags set --resume or --threads, which the runner sets")
-    check_ablations = getattr(commands, "check_ablation_flags", None)  # contradicting switches
-    try:
-        model, training = model_flags_given(args, expected["model"])
-        if check_ablations is not None:
-            check_ablations(model, training, expected["persons"])
-    except UsageError as exc:
-        refuse(str(exc))
+def _refuse(message: str):
+    raise ValueError(message)
 
 
-def check_command_argv(argv: tuple[str, ...]) -> None:
-    """Parse ``argv`` (a ``prepare`` or ``train-recognizer`` line) as ``main.py`` would;
-    raise ``ValueError`` with its message."""
+def parse_strictly(argv: list[str] | tuple[str, ...]) -> argparse.Namespace:
+    """Parse ``argv`` (``COMMAND ...``) as ``main.py`` would, with no abbreviated options (a
+    table spells its flags out: no hidden --seed as --se); raise ``ValueError`` with the
+    command's own message for what it would refuse."""
     from cli.commands import add_subcommands
-
-    def refuse(message: str):
-        raise ValueError(message)
 
     parser = argparse.ArgumentParser(prog="main.py")
     sub = parser.add_subparsers(dest="command")
     add_subcommands(sub)
     command = sub.choices[argv[0]]
     command.allow_abbrev = False
-    parser.error = refuse  # type: ignore[method-assign]
-    command.error = refuse  # type: ignore[method-assign]
-    parser.parse_args(list(argv))
+    parser.error = _refuse  # type: ignore[method-assign]
+    command.error = _refuse  # type: ignore[method-assign]
+    return parser.parse_args(list(argv))
+
+
+def check_train_argv(argv: list[str], expected: dict) -> None:
+    """Parse ``argv`` (``train ...``) as ``main.py train`` would and check its model flags;
+    raise ``ValueError`` with the train command's own message for what it would refuse, or
+    when the flags change an option the runner sets (``expected``: its values)."""
+    from cli import commands
+    from cli.commands import UsageError, model_flags_given
+
+    args = parse_strictly(argv)
+    for name, value in expected.items():
+        if getattr(args, name) != value:
+            _refuse(f"the flags set --{name}, which the runner sets")
+    if args.resume or args.threads is not None:
+        _refuse("the flags set --resume or --threads, which the runner sets")
+    check_ablations = getattr(commands, "check_ablation_flags", None)  # contradicting switches
+    try:
+        model, training = model_flags_given(args, expected["model"])
+        if check_ablations is not None:
+            check_ablations(model, training, expected["persons"])
+    except UsageError as exc:
+        _refuse(str(exc))
 
 
 def load_checked(path: str | os.PathLike) -> TableConfig:
     config = load_table(path, check_train=check_train_argv)
     for index, prerequisite in enumerate(config.prerequisites):
         try:
-            check_command_argv(prerequisite.argv)
+            parse_strictly(prerequisite.argv)
         except ValueError as exc:
             raise ExperimentConfigError(
                 f"{config.path}: prerequisites[{index}].command: {exc}"
@@ -288,22 +281,21 @@ class TableRunner:
     def make_prerequisites(self) -> bool:
         """Run each table's prerequisite commands whose output does not exist yet, in
         order (their logs and costs go under RUNS/_prerequisites); False when one failed."""
-        folder = self.runs / PREREQUISITES_FOLDER
-        seen: set[str] = set()
+        wanted: dict[str, tuple[TableConfig, Prerequisite]] = {}
         for config in self.configs:
             for prerequisite in config.prerequisites:
-                if prerequisite.output in seen or Path(prerequisite.output).exists():
-                    seen.add(prerequisite.output)
-                    continue
-                seen.add(prerequisite.output)
-                folder.mkdir(parents=True, exist_ok=True)
-                log = folder / (Path(prerequisite.output).name + ".log")
-                self.say(f"{prerequisite.output}: making it for {config.name} "
-                         f"(main.py {shlex.join(prerequisite.argv)}); log {log}")  # fmt: skip
-                code = self._call(list(prerequisite.argv), log)
-                if code != 0 or not Path(prerequisite.output).exists():
-                    self._failed(prerequisite.output, f"exited with status {code}", log)
-                    return False
+                wanted.setdefault(prerequisite.output, (config, prerequisite))
+        for output, (config, prerequisite) in wanted.items():
+            if Path(output).exists():
+                continue
+            log = self.runs / PREREQUISITES_FOLDER / (Path(output).name + ".log")
+            log.parent.mkdir(parents=True, exist_ok=True)
+            self.say(f"{output}: making it for {config.name} "
+                     f"(main.py {shlex.join(prerequisite.argv)}); log {log}")  # fmt: skip
+            code = self._call(list(prerequisite.argv), log)
+            if code != 0 or not Path(output).exists():
+                self._failed(output, f"exited with status {code}", log)
+                return False
         return True
 
     def run(self) -> dict[str, list[str]]:

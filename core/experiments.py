@@ -481,6 +481,7 @@ class RunState:
     status: str
     iteration: int | None = None
     detail: str = ""
+    results: Path | None = None  # the results folder holding its stamped report, if one does
 
 
 def _read_json(path: Path) -> dict | None:
@@ -597,7 +598,8 @@ def run_state(runs: str | os.PathLike, config: TableConfig, row: Row, seed: int,
         return RunState(row.name, seed, run, status, iteration, detail)
 
     if archived_report(results, config, row, seed) is not None:
-        return state("done", f"results in {results_folder(results, config, row, seed)}")
+        kept = results_folder(results, config, row, seed)
+        return RunState(row.name, seed, run, "done", iteration, f"results in {kept}", kept)
     marker = _read_json(run / EXPERIMENT_FILE)
     if marker is None and (run / TRAINING_STATE).exists():
         return state("conflict", f"{run} holds a run the experiment runner did not start")
@@ -655,15 +657,8 @@ def _finished_folders(runs, config, results):
     """(row name, seed, folder holding its stamped report) of every finished run: the
     results folder where it holds the report, else the run folder."""
     for state in table_states(runs, config, results):
-        if state.status != "done":
-            continue
-        row = config.row(state.row)
-        archived = archived_report(results, config, row, state.seed) is not None
-        yield (
-            state.row,
-            state.seed,
-            (results_folder(results, config, row, state.seed) if archived else state.path),
-        )
+        if state.status == "done":
+            yield state.row, state.seed, state.results or state.path
 
 
 def finished_evaluations(
@@ -694,12 +689,11 @@ def archive_finished(
     runs: str | os.PathLike, config: TableConfig, results: str | os.PathLike
 ) -> list[Path]:
     """`archive_run` for every finished run whose results folder lacks its report."""
-    done = []
-    for state in table_states(runs, config, results):
-        row = config.row(state.row)
-        if state.status == "done" and archived_report(results, config, row, state.seed) is None:
-            done.append(archive_run(results, config, row, state.seed, state.path))
-    return done
+    return [
+        archive_run(results, config, config.row(state.row), state.seed, state.path)
+        for state in table_states(runs, config, results)
+        if state.status == "done" and state.results is None
+    ]
 
 
 # --- aggregation and rendering --------------------------------------------------------
