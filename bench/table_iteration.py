@@ -10,7 +10,8 @@ kind's default model for the synthetic data set, `TrainingConfig.for_model(kind)
 CPU time is the process's (``time.process_time``): what a run costs on a free core even when
 the machine is shared; wall time is reported beside it. Progress goes to stderr; the last
 line of stdout is one JSON object (medians over the measured iterations, the warm-up's cost
-with the fast kernels' compilation, the precision the run resolved, the machine).
+with the fast kernels' compilation — this process's time only, not the compiler's worker
+processes — the precision the run resolved, the machine).
 """
 
 # ruff: noqa: E402 (the allocator is tuned before torch is imported)
