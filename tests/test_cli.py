@@ -151,9 +151,10 @@ def test_train_refuses_to_overwrite_and_requires_state_for_resume(tmp_path):
 
 def test_train_resume_keeps_the_runs_discriminator_norm_and_refuses_another(tmp_path):
     run = tmp_path / "run"
+    # the reference kernels: no compilation, this is about the discriminator's norm
     common = ("train", "--data", "synthetic", "--persons", 1, "--batch-size", 2,
               "--checkpoint-every", 1, "--threads", 1, "--kernels", "reference",
-              "--out", run)  # fmt: skip  (no compilation: this is about the norm)
+              "--out", run)  # fmt: skip
     first = run_main(*common, "--iterations", 1, "--d-filter-norm", "stack")
     assert first.returncode == 0, first.stderr
     info = json.loads((run / "run.json").read_text())
