@@ -149,13 +149,25 @@ class ValidationScorer:
                 f"validation split {validation.name!r}: fewer than 2 windows of "
                 f"{prior.frames} frames for {', '.join(missing)}"
             )
-        self.real_features, _ = recognizer.features_and_logits(windows, batch_size)
         self.single_person = single_person
-        self.real_aggregated = (
-            None
-            if single_person is None
-            else max_pool_persons(single_person.per_person_features(windows, batch_size))
-        )  # fmt: skip
+        self._real_windows = windows
+        # the real windows' features, computed at the first `score` (a run that stops before
+        # its first scoring never pays for them): (features (W, F), aggregated (W, F1) | None)
+        self._real_statistics: tuple[torch.Tensor, torch.Tensor | None] | None = None
+
+    @torch.no_grad()
+    def real_statistics(self) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The validation windows' recogniser features (W, F) and, with a single-person
+        recogniser, their max-pooled per-person features (W, F1); computed once."""
+        if self._real_statistics is None:
+            windows = self._real_windows
+            features, _ = self.recognizer.features_and_logits(windows, self.batch_size)
+            aggregated = None
+            if self.single_person is not None:
+                per_person = self.single_person.per_person_features(windows, self.batch_size)
+                aggregated = max_pool_persons(per_person)
+            self._real_statistics, self._real_windows = (features, aggregated), None
+        return self._real_statistics
 
     @torch.no_grad()
     def score(self, generator: torch.nn.Module, iteration: int) -> ValidationScores:
@@ -174,20 +186,21 @@ class ValidationScorer:
         finally:
             generator.train(was_training)
         generated = torch.cat(outputs)
+        real_features, real_aggregated = self.real_statistics()
         features, logits = self.recognizer.features_and_logits(generated, self.batch_size)
         fid_m, _ = fid_per_class(
-            features, self.labels, self.real_features, self.real_labels, warn_singular=False
+            features, self.labels, real_features, self.real_labels, warn_singular=False
         )
         fid_a = None
         if self.single_person is not None:
             aggregated = max_pool_persons(
                 self.single_person.per_person_features(generated, self.batch_size)
             )
-            fid_a = frechet_distance(aggregated, self.real_aggregated, warn_singular=False)
+            fid_a = frechet_distance(aggregated, real_aggregated, warn_singular=False)
         return ValidationScores(
             iteration=int(iteration),
             accuracy=accuracy(logits.argmax(1), self.labels),
-            fid_w=frechet_distance(features, self.real_features, warn_singular=False),
+            fid_w=frechet_distance(features, real_features, warn_singular=False),
             fid_m=fid_m,
             fid_a=fid_a,
         )

@@ -82,7 +82,9 @@ def test_resume_drops_a_torn_last_log_line_and_stale_temporaries(tmp_path, capsy
 @pytest.fixture(scope="module")
 def synthetic_run_data():
     training = synthetic_dataset(1, seed=0, clips_per_action=2)
-    return training, validation_for("synthetic", training)
+    validation = validation_for("synthetic", training)
+    # a smaller validation split than the real one (same data seed), to keep the tests short
+    return training, replace(validation, split=synthetic_dataset(1, seed=2, clips_per_action=3))
 
 
 def test_scores_are_logged_and_the_best_weights_kept(tmp_path, synthetic_run_data):
