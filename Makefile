@@ -51,8 +51,9 @@ format: venv
 	$(BIN)/ruff format $(SOURCES)
 
 # One pytest-xdist worker per core, each test file on one worker (its module fixtures
-# built once); tests/conftest.py gives each worker one torch thread.
-PYTEST := $(BIN)/python -m pytest -n auto --dist loadfile
+# built once); tests/conftest.py gives each worker one torch thread. The 15 slowest tests
+# are listed at the end (where the suite's time goes).
+PYTEST := $(BIN)/python -m pytest -n auto --dist loadfile --durations=15
 
 test: venv system-deps lint
 	@if command -v xvfb-run >/dev/null 2>&1; then \
