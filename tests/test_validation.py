@@ -120,3 +120,25 @@ def test_fid_a_needs_a_one_person_recogniser_of_the_skeleton(two_person_scorer):
     with pytest.raises(ValidationError, match=r"cannot score FID\^a .* takes 2 person"):
         ValidationScorer(two_person, validation, GaussianProcessPrior(60, 8),
                          single_person=two_person)  # fmt: skip
+
+
+def test_the_real_windows_are_recognised_once_and_only_when_first_scored(monkeypatch):
+    recognizer = load_recognizer(default_recognizer_path(1))
+    validation = synthetic_dataset(1, seed=2, clips_per_action=2)
+    calls = []
+    original = recognizer.features_and_logits
+
+    def counted(windows, batch_size):
+        calls.append(len(windows))
+        return original(windows, batch_size)
+
+    monkeypatch.setattr(recognizer, "features_and_logits", counted)
+    scorer = ValidationScorer(recognizer, validation, GaussianProcessPrior(60, 8), per_class=2)
+    assert calls == []  # building a scorer recognises nothing
+    generator = WindowsGenerator(synthetic_dataset(1, seed=1, clips_per_action=2))
+    first = scorer.score(generator, iteration=1)
+    real_windows = len(clip_windows(validation, 60)[0])
+    assert calls == [real_windows, 2 * validation.num_classes]  # real windows, then samples
+    second = scorer.score(generator, iteration=1)
+    assert calls[2:] == [2 * validation.num_classes]  # the real features are kept
+    assert second == first
