@@ -14,6 +14,7 @@ as `core.evaluation` does, the measure the 3–5-person models are judged by.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import torch
@@ -150,24 +151,22 @@ class ValidationScorer:
                 f"{prior.frames} frames for {', '.join(missing)}"
             )
         self.single_person = single_person
-        self._real_windows = windows
-        # the real windows' features, computed at the first `score` (a run that stops before
-        # its first scoring never pays for them): (features (W, F), aggregated (W, F1) | None)
-        self._real_statistics: tuple[torch.Tensor, torch.Tensor | None] | None = None
+        self._real_windows = windows  # recognised at the first `score` (`real_statistics`)
 
-    @torch.no_grad()
+    @cached_property
     def real_statistics(self) -> tuple[torch.Tensor, torch.Tensor | None]:
         """The validation windows' recogniser features (W, F) and, with a single-person
-        recogniser, their max-pooled per-person features (W, F1); computed once."""
-        if self._real_statistics is None:
-            windows = self._real_windows
+        recogniser, their max-pooled per-person features (W, F1): computed once, at the
+        first `score`, so that a run stopped before its first scoring never pays for them."""
+        windows = self._real_windows
+        with torch.no_grad():
             features, _ = self.recognizer.features_and_logits(windows, self.batch_size)
             aggregated = None
             if self.single_person is not None:
                 per_person = self.single_person.per_person_features(windows, self.batch_size)
                 aggregated = max_pool_persons(per_person)
-            self._real_statistics, self._real_windows = (features, aggregated), None
-        return self._real_statistics
+        del self._real_windows  # kept only until they are recognised
+        return features, aggregated
 
     @torch.no_grad()
     def score(self, generator: torch.nn.Module, iteration: int) -> ValidationScores:
@@ -186,7 +185,7 @@ class ValidationScorer:
         finally:
             generator.train(was_training)
         generated = torch.cat(outputs)
-        real_features, real_aggregated = self.real_statistics()
+        real_features, real_aggregated = self.real_statistics
         features, logits = self.recognizer.features_and_logits(generated, self.batch_size)
         fid_m, _ = fid_per_class(
             features, self.labels, real_features, self.real_labels, warn_singular=False
