@@ -9,7 +9,8 @@ A finished run (at the budget, its evaluation stamped with the row's hash) is ne
 retrained; its results are copied to the committed results folder, where they count as
 finished on a machine that never had the run folder. A table's ``[[prerequisites]]``
 (``prepare`` / ``train-recognizer`` commands) are run first where their outputs are
-missing; ``--rows`` picks rows and their order. ``status`` lists the runs; ``table``
+missing; ``--rows`` picks rows and their order, ``--seeds`` the seeds (to plan runs that
+finish within a session). ``status`` lists the runs; ``table``
 rewrites the Markdown, JSON and figure from the finished evaluations only, and will not
 replace a table that lists more finished runs than it finds. Bad table files are one-line
 errors (exit 2) before anything is started or written.
@@ -94,6 +95,9 @@ def add_experiment_subcommand(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--rows", type=_row_names, default=None, metavar="NAME[,NAME...]",
                    help="train and evaluate only these rows, in this order (the table is "
                    "still written whole)")  # fmt: skip
+    r.add_argument("--seeds", type=_seed_list, default=None, metavar="K[,K...]",
+                   help="train and evaluate only these seeds of the chosen rows (the table "
+                   "is still written whole)")  # fmt: skip
     r.set_defaults(func=cmd_run)
 
     s = actions.add_parser("status", help="which rows and seeds are done, running, missing")
@@ -228,7 +232,8 @@ class TableRunner:
     def __init__(self, configs: TableConfig | list[TableConfig], runs: Path, jobs: int = 1,
                  threads: int | None = 1, main: tuple[str, ...] = MAIN_COMMAND,
                  say=None, results: Path | None = None,
-                 rows: tuple[str, ...] | None = None) -> None:  # fmt: skip
+                 rows: tuple[str, ...] | None = None,
+                 seeds: tuple[int, ...] | None = None) -> None:  # fmt: skip
         self.configs = [configs] if isinstance(configs, TableConfig) else list(configs)
         self.runs, self.jobs, self.threads = Path(runs), jobs, threads
         self.results = None if results is None else Path(results)
@@ -241,6 +246,16 @@ class TableRunner:
                 raise ExperimentConfigError(
                     f"--rows: {', '.join(unknown)}: no such row in {names} (rows: "
                     f"{', '.join(sorted(known))})"
+                )
+        self.seeds = seeds  # None: every seed of the tables
+        if seeds is not None:
+            known_seeds = {seed for config in self.configs for seed in config.seeds}
+            unknown_seeds = [str(seed) for seed in seeds if seed not in known_seeds]
+            if unknown_seeds:
+                names = ", ".join(c.name for c in self.configs)
+                raise ExperimentConfigError(
+                    f"--seeds: {', '.join(unknown_seeds)}: no such seed in {names} (seeds: "
+                    f"{', '.join(map(str, sorted(known_seeds)))})"
                 )
         self.main, self.say = tuple(main), say or functools.partial(_say, threading.Lock())
         self.report: dict[str, list[str]] = {"trained": [], "evaluated": [], "skipped": [],
@@ -268,7 +283,7 @@ class TableRunner:
                     )
                 job.users.append((config, row))
                 job.statuses.append(state.status)
-        jobs = list(found.values())
+        jobs = [j for j in found.values() if self.seeds is None or j.seed in self.seeds]
         if self.rows is None:
             return jobs
         order = {name: index for index, name in enumerate(self.rows)}
@@ -531,6 +546,18 @@ def _row_names(text: str) -> tuple[str, ...]:
     return names
 
 
+def _seed_list(text: str) -> tuple[int, ...]:
+    try:
+        seeds = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected seeds separated by commas, got {text!r}"
+        ) from None
+    if not seeds:
+        raise argparse.ArgumentTypeError("expected seeds separated by commas")
+    return seeds
+
+
 def _raise_on_sigterm(signum, frame):
     raise SystemExit(128 + signum)
 
@@ -555,7 +582,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     for config in configs:
         check_inputs(config)
     runner = TableRunner(configs, args.runs, args.jobs, args.threads, results=args.results,
-                         rows=args.rows)  # fmt: skip
+                         rows=args.rows, seeds=args.seeds)  # fmt: skip
     previous = signal.signal(signal.SIGTERM, _raise_on_sigterm)  # stop the children too
     try:
         report = runner.run()

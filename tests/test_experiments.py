@@ -353,11 +353,11 @@ def fake_main(tmp_path, monkeypatch):
     return (sys.executable, str(script)), read_calls
 
 
-def _runner(config, runs, main, jobs=2, results=None, rows=None):
+def _runner(config, runs, main, jobs=2, results=None, rows=None, seeds=None):
     from cli.experiment import TableRunner
 
     return TableRunner(config, runs, jobs=jobs, threads=1, main=main, say=lambda line: None,
-                       results=results, rows=rows)  # fmt: skip
+                       results=results, rows=rows, seeds=seeds)  # fmt: skip
 
 
 def _mtimes(folder: Path) -> dict[Path, int]:
@@ -524,6 +524,24 @@ def test_rows_chosen_on_the_command_line_run_alone_and_in_that_order(tmp_path, f
     with pytest.raises(ExperimentConfigError, match=r"^--rows: nope: no such row in tiny \(rows: "
                        r"other, small\)$"):  # fmt: skip
         TableRunner(config, runs, rows=("nope",))
+
+
+def test_seeds_chosen_on_the_command_line_run_alone(tmp_path, fake_main):
+    from cli.experiment import TableRunner
+
+    main, calls = fake_main
+    config = load_table(write_table(tmp_path))
+    runs = tmp_path / "runs"
+    report = _runner(config, runs, main, jobs=1, rows=("small",), seeds=(1,)).run()
+    assert report["trained"] == ["small/seed1"]
+    trained = [c for c in calls() if c[0] == "train"]
+    assert [c[c.index("--seed") + 1] for c in trained] == ["1"]
+    report = _runner(config, runs, main, jobs=1, seeds=(0, 1)).run()
+    assert report["skipped"] == ["small/seed1"]
+    assert sorted(report["trained"]) == ["other/seed0", "other/seed1", "small/seed0"]
+    with pytest.raises(ExperimentConfigError, match=r"^--seeds: 7: no such seed in tiny \(seeds: "
+                       r"0, 1\)$"):  # fmt: skip
+        TableRunner(config, runs, seeds=(7,))
 
 
 def _with_prerequisites(tmp_path: Path) -> str:
