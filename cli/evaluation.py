@@ -63,8 +63,13 @@ def add_evaluation_subcommands(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--sqrt-class-sampling", action="store_true")
     t.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1 ...")
     t.add_argument(
-        "--bf16", action="store_true", help="bf16 autocast in training (evaluation stays fp32)"
+        "--precision",
+        choices=("auto", "fp32", "bf16"),  # core.hardware.PRECISIONS, without importing torch
+        default=None,
+        help="training autocast: 'fp32' (default), 'bf16', or 'auto' (bf16 where the CPU/GPU "
+        "runs it natively, else fp32); evaluation stays fp32",
     )
+    t.add_argument("--bf16", action="store_true", help="the same as --precision bf16")
     t.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     t.set_defaults(func=cmd_train_recognizer)
 
@@ -135,6 +140,8 @@ def cmd_train_recognizer(args: argparse.Namespace) -> int:
         raise EvaluationUsageError(f"--dropout must be in [0, 1), got {args.dropout}")
     if args.bn_recalibration_batches < 0:
         raise EvaluationUsageError("--bn-recalibration-batches must be ≥ 0")
+    if args.bf16 and args.precision not in (None, "bf16"):
+        raise EvaluationUsageError(f"--bf16 contradicts --precision {args.precision}")
     out = Path(args.out)
     folder = out.parent if out.suffix in (".safetensors", ".json") else out
     if folder.exists() and not folder.is_dir():
@@ -143,10 +150,16 @@ def cmd_train_recognizer(args: argparse.Namespace) -> int:
     _check_writable_folder(probe if str(probe) else Path("."), out)
     import torch
 
+    from core.hardware import resolve_precision
     from core.recognition import RecognitionConfig, recognizer_output_path, train_recognizer
 
     if args.threads:
         torch.set_num_threads(args.threads)
+    requested = "bf16" if args.bf16 else args.precision or "fp32"
+    precision = resolve_precision(requested, torch.device(args.device))
+    print(f"training in {precision.describe()}")
+    if precision.warning:
+        print(f"warning: {precision.warning}", file=sys.stderr)
     train, test = _real_datasets(args.data, args.persons)
     config = RecognitionConfig(
         epochs=args.epochs,
@@ -154,7 +167,7 @@ def cmd_train_recognizer(args: argparse.Namespace) -> int:
         seed=args.seed,
         sqrt_class_sampling=args.sqrt_class_sampling,
         device=args.device,
-        bf16=args.bf16,
+        bf16=precision.bf16,
         iterations_per_epoch=args.iterations_per_epoch,
         bn_recalibration_batches=args.bn_recalibration_batches,
         dropout=args.dropout,

@@ -361,6 +361,34 @@ def test_cli_train_recognizer_writes_the_default_named_files(monkeypatch, split,
     assert "unknown dataset 'ntu'" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("amx, expected", [(True, True), (False, False)])
+def test_cli_train_recognizer_precision_auto_follows_the_cpu(
+    amx, expected, monkeypatch, split, tmp_path, capsys
+):
+    import core.hardware as hardware
+
+    cpu = hardware.CpuCapabilities("Test CPU", amx, False, amx, 1)
+    monkeypatch.setattr(hardware, "cpu_capabilities", lambda: cpu)
+    monkeypatch.setattr(eval_cli, "_real_datasets", lambda data, persons: split)
+    args = _parse(["train-recognizer", "--persons", "1", "--epochs", "0", "--precision", "auto",
+                   "--out", str(tmp_path)])  # fmt: skip
+    assert run_subcommand(args) == 0
+    printed = capsys.readouterr().out
+    assert (
+        f"training in precision {'bf16' if expected else 'fp32'} (auto: the CPU (Test CPU)"
+        in printed
+    )
+    loaded = load_recognizer(tmp_path / "recognizer_synthetic_1p.safetensors")
+    assert loaded.info["training"]["bf16"] is expected
+
+
+def test_cli_train_recognizer_refuses_bf16_beside_another_precision(tmp_path, capsys):
+    args = _parse(["train-recognizer", "--bf16", "--precision", "fp32", "--out", str(tmp_path)])
+    assert run_subcommand(args) == 2
+    assert "--bf16 contradicts --precision fp32" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
 def _synthetic_cache(folder, splits=("train", "test")):
     """A prepared cache of 2 synthetic clips per action, alternating over ``splits``."""
     from core.data.cache import CacheWriter
