@@ -29,6 +29,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -501,7 +502,8 @@ def recognizer_output_path(out: str | os.PathLike, dataset: MotionDataset) -> Pa
     out = Path(out)
     if out.suffix in (".safetensors", ".json"):
         return out.with_suffix(".safetensors")
-    return out / f"recognizer_{dataset.name.replace('-', '_')}.safetensors"
+    # a cache's split is named "<cache>:<split>": keep file names to letters, digits and _
+    return out / f"recognizer_{re.sub(r'[^A-Za-z0-9_]', '_', dataset.name)}.safetensors"
 
 
 def _check_datasets(train: MotionDataset, test: MotionDataset) -> None:

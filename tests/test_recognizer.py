@@ -27,6 +27,7 @@ from core.recognition import (
     load_recognizer,
     make_optimizer,
     recalibrate_batch_norm,
+    recognizer_output_path,
     synthetic_split,
     train_recognizer,
 )
@@ -458,6 +459,23 @@ def test_shipped_recognizers_match_the_data_and_recognise_held_out_clips(persons
     windows, labels, _ = clip_windows(held_out)
     predictions = recognizer.predict(windows)
     assert (predictions == labels.numpy()).mean() >= floor - 0.1
+
+
+@pytest.mark.parametrize(
+    "name, file",
+    [
+        ("synthetic-1p", "recognizer_synthetic_1p.safetensors"),
+        ("bvh-data:train", "recognizer_bvh_data_train.safetensors"),
+    ],
+)
+def test_a_folder_output_gets_a_portable_default_file_name(name, file, tmp_path):
+    from types import SimpleNamespace
+
+    assert recognizer_output_path(tmp_path, SimpleNamespace(name=name)) == tmp_path / file
+    named = tmp_path / "mine.json"
+    assert (
+        recognizer_output_path(named, SimpleNamespace(name=name)) == tmp_path / "mine.safetensors"
+    )
 
 
 @pytest.mark.parametrize(
