@@ -371,16 +371,20 @@ def test_cli_train_recognizer_precision_auto_follows_the_cpu(
     cpu = hardware.CpuCapabilities("Test CPU", amx, False, amx, 1)
     monkeypatch.setattr(hardware, "cpu_capabilities", lambda: cpu)
     monkeypatch.setattr(eval_cli, "_real_datasets", lambda data, persons: split)
-    args = _parse(["train-recognizer", "--persons", "1", "--epochs", "0", "--precision", "auto",
+    configs = []
+
+    def record(train, test, out, config, progress):  # the training itself is tested above
+        configs.append(config)
+        return {"test_accuracy": 1.0, "test_windows": 1}
+
+    monkeypatch.setattr(recognition, "train_recognizer", record)
+    args = _parse(["train-recognizer", "--persons", "1", "--precision", "auto",
                    "--out", str(tmp_path)])  # fmt: skip
     assert run_subcommand(args) == 0
     printed = capsys.readouterr().out
-    assert (
-        f"training in precision {'bf16' if expected else 'fp32'} (auto: the CPU (Test CPU)"
-        in printed
-    )
-    loaded = load_recognizer(tmp_path / "recognizer_synthetic_1p.safetensors")
-    assert loaded.info["training"]["bf16"] is expected
+    name = "bf16" if expected else "fp32"
+    assert f"training in precision {name} (auto: the CPU (Test CPU)" in printed
+    assert [c.bf16 for c in configs] == [expected]
 
 
 def test_cli_train_recognizer_refuses_bf16_beside_another_precision(tmp_path, capsys):
