@@ -219,6 +219,16 @@ class _Job:
         )  # fmt: skip
 
 
+def _refuse_unknown(option: str, noun: str, chosen, known: list, tables: str) -> None:
+    """Raise `ExperimentConfigError` naming the ``chosen`` values not in ``known``."""
+    unknown = [str(value) for value in chosen if value not in known]
+    if unknown:
+        raise ExperimentConfigError(
+            f"{option}: {', '.join(unknown)}: no such {noun} in {tables} ({noun}s: "
+            f"{', '.join(map(str, known))})"
+        )
+
+
 class TableRunner:
     """Trains and evaluates the unfinished runs of one or more tables, ``jobs`` at a time.
 
@@ -238,25 +248,14 @@ class TableRunner:
         self.runs, self.jobs, self.threads = Path(runs), jobs, threads
         self.results = None if results is None else Path(results)
         self.rows = rows  # None: every row, in table order
-        if rows is not None:
-            known = {row.name for config in self.configs for row in config.rows}
-            unknown = [name for name in rows if name not in known]
-            if unknown:
-                names = ", ".join(c.name for c in self.configs)
-                raise ExperimentConfigError(
-                    f"--rows: {', '.join(unknown)}: no such row in {names} (rows: "
-                    f"{', '.join(sorted(known))})"
-                )
         self.seeds = seeds  # None: every seed of the tables
+        names = ", ".join(c.name for c in self.configs)
+        if rows is not None:
+            known_rows = sorted({row.name for config in self.configs for row in config.rows})
+            _refuse_unknown("--rows", "row", rows, known_rows, names)
         if seeds is not None:
-            known_seeds = {seed for config in self.configs for seed in config.seeds}
-            unknown_seeds = [str(seed) for seed in seeds if seed not in known_seeds]
-            if unknown_seeds:
-                names = ", ".join(c.name for c in self.configs)
-                raise ExperimentConfigError(
-                    f"--seeds: {', '.join(unknown_seeds)}: no such seed in {names} (seeds: "
-                    f"{', '.join(map(str, sorted(known_seeds)))})"
-                )
+            known_seeds = sorted({seed for config in self.configs for seed in config.seeds})
+            _refuse_unknown("--seeds", "seed", seeds, known_seeds, names)
         self.main, self.say = tuple(main), say or functools.partial(_say, threading.Lock())
         self.report: dict[str, list[str]] = {"trained": [], "evaluated": [], "skipped": [],
                                              "failed": []}  # fmt: skip
