@@ -3,6 +3,7 @@
 import argparse
 import hashlib
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -473,8 +474,6 @@ def test_shipped_recognizers_match_the_data_and_recognise_held_out_clips(persons
     ],
 )
 def test_a_folder_output_gets_a_portable_default_file_name(name, file, tmp_path):
-    from types import SimpleNamespace
-
     assert recognizer_output_path(tmp_path, SimpleNamespace(name=name)) == tmp_path / file
     named = tmp_path / "mine.json"
     assert (
