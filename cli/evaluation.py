@@ -71,6 +71,12 @@ def add_evaluation_subcommands(sub: argparse._SubParsersAction) -> None:
     )
     t.add_argument("--bf16", action="store_true", help="the same as --precision bf16")
     t.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    t.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted training from NAME.training_state.safetensors, which "
+        "is written beside the output after every epoch (same data and flags)",
+    )
     t.set_defaults(func=cmd_train_recognizer)
 
     e = sub.add_parser("evaluate", help="Accuracy / FID / Diversity of a generator (Markdown)")
@@ -151,7 +157,12 @@ def cmd_train_recognizer(args: argparse.Namespace) -> int:
     import torch
 
     from core.hardware import resolve_precision
-    from core.recognition import RecognitionConfig, recognizer_output_path, train_recognizer
+    from core.recognition import (
+        RecognitionConfig,
+        recognizer_output_path,
+        recognizer_state_path,
+        train_recognizer,
+    )
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -161,6 +172,13 @@ def cmd_train_recognizer(args: argparse.Namespace) -> int:
     if precision.warning:
         print(f"warning: {precision.warning}", file=sys.stderr)
     train, test = _real_datasets(args.data, args.persons)
+    state = recognizer_state_path(recognizer_output_path(out, train))
+    if args.resume and not state.is_file():
+        raise EvaluationUsageError(f"--resume: {state} not found")
+    if not args.resume and state.exists():
+        raise EvaluationUsageError(
+            f"{state} holds an unfinished training; pass --resume to continue it (or delete it)"
+        )
     config = RecognitionConfig(
         epochs=args.epochs,
         batch_size=args.batch,
@@ -172,7 +190,7 @@ def cmd_train_recognizer(args: argparse.Namespace) -> int:
         bn_recalibration_batches=args.bn_recalibration_batches,
         dropout=args.dropout,
     )
-    report = train_recognizer(train, test, out, config, progress=True)
+    report = train_recognizer(train, test, out, config, progress=True, resume=args.resume)
     path = recognizer_output_path(out, train)
     print(
         f"wrote {path} (+ .json): test accuracy {100 * report['test_accuracy']:.2f} % "

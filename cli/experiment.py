@@ -306,7 +306,7 @@ class TableRunner:
             log.parent.mkdir(parents=True, exist_ok=True)
             self.say(f"{output}: making it for {config.name} "
                      f"(main.py {shlex.join(prerequisite.argv)}); log {log}")  # fmt: skip
-            code = self._call(list(prerequisite.argv), log)
+            code = self._call(_resuming(prerequisite), log)
             if code != 0 or not Path(output).exists():
                 self._failed(output, f"exited with status {code}", log)
                 return False
@@ -455,6 +455,19 @@ class TableRunner:
                 return
         self.report["failed"].append(name)
         self.say(f"{name}: FAILED, {why}; see {log}")
+
+
+def _resuming(prerequisite: Prerequisite) -> list[str]:
+    """The prerequisite's command, with ``--resume`` for a recogniser whose training an
+    earlier run left unfinished (its state file beside the output)."""
+    argv = list(prerequisite.argv)
+    output = Path(prerequisite.output)
+    if argv[0] == "train-recognizer" and output.suffix == ".safetensors":
+        from core.recognition import recognizer_state_path
+
+        if recognizer_state_path(output).is_file() and "--resume" not in argv:
+            argv.append("--resume")
+    return argv
 
 
 def _wait_with_usage(child: subprocess.Popen) -> tuple[int, float | None]:

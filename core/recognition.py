@@ -11,6 +11,9 @@ After the last epoch the batch-norm statistics are re-estimated on fresh trainin
 with dropout off (`recalibrate_batch_norm`; ``bn_recalibration_batches``, 8 by default):
 the running averages gathered during training include dropout's extra variance and, on the
 synthetic 2-person data, are 2–11× what the evaluation meets.
+After every epoch the training state (weights, SGD momentum, schedule, window sampler, torch
+RNG) goes to ``NAME.training_state.safetensors`` beside the output; ``resume=True`` continues
+from it bit-exactly, and the file is removed once the recogniser is written.
 
 Held-out evaluation uses every non-overlapping 60-frame window of each test clip (a clip
 shorter than 60 frames gives one ping-pong-extended window); the reported accuracy is the
@@ -31,6 +34,7 @@ import math
 import os
 import re
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -39,8 +43,15 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from core.atomic import write_text_atomic
-from core.checkpoint import CheckpointError, load_tensors, save_tensors
+from core.atomic import remove_stale_temporaries, write_text_atomic
+from core.checkpoint import (
+    CheckpointError,
+    flatten_state,
+    load_tensors,
+    load_training_state,
+    one_line,
+    save_tensors,
+)
 from core.data.dataset import MotionDataset, synthetic_dataset
 from core.data.windows import WindowSampler, ping_pong_indices
 from core.metrics import accuracy, per_class_accuracy
@@ -364,6 +375,13 @@ def _training_windows(train: MotionDataset, config: RecognitionConfig, seed: int
     )
 
 
+def recognizer_state_path(path: str | os.PathLike) -> Path:
+    """Where the unfinished training of the recogniser ``path`` (``NAME.safetensors``) keeps
+    its state: ``NAME.training_state.safetensors`` beside it, removed once ``path`` is written."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.training_state.safetensors")
+
+
 def train_recognizer(
     train: MotionDataset,
     test: MotionDataset,
@@ -371,12 +389,15 @@ def train_recognizer(
     config: RecognitionConfig | None = None,
     progress: bool = False,
     on_epoch: Callable[[dict], None] | None = None,
+    resume: bool = False,
 ) -> dict:
     """Train on ``train``, evaluate on ``test``'s windows, save, and return the report.
 
     ``out`` is either a ``.safetensors`` path or a folder, which then receives
     ``recognizer_<dataset name>.safetensors`` / ``.json`` (``synthetic-2p`` →
-    ``recognizer_synthetic_2p``, the default resource name).
+    ``recognizer_synthetic_2p``, the default resource name). After every epoch the training
+    state goes to `recognizer_state_path`; ``resume=True`` continues from it bit-exactly
+    (the same data and config; ``CheckpointError`` otherwise).
 
     Returns:
         the saved JSON description (``test_accuracy``, ``log`` with one entry per epoch ...).
@@ -385,21 +406,31 @@ def train_recognizer(
     _check_datasets(train, test)
     path = recognizer_output_path(out, train)
     path.parent.mkdir(parents=True, exist_ok=True)
+    state_path = recognizer_state_path(path)
     model_cfg = recognizer_config_for(train, config)
     device = torch.device(config.device)
     per_epoch = config.iterations_per_epoch or max(1, math.ceil(len(train) / config.batch_size))
-    log = []
+    run = {"config": _jsonable(asdict(config)), "dataset_hash": dataset_hash(train)}
+    log: list[dict] = []
     with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
         torch.manual_seed(config.seed)
         model = STGCNRecognizer(model_cfg).to(device)
         sampler = _training_windows(train, config, seed=config.seed + 1)
         opt, sched = make_optimizer(model, config)
+        parts = {"model": model, "optimizer": opt, "scheduler": sched, "sampler": sampler}
+        done = 0
+        if resume:
+            remove_stale_temporaries(path.parent)
+            done, log = _load_training_state(state_path, parts, run, device)
         bar = None
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=config.epochs * per_epoch, unit="it", dynamic_ncols=True)
-        for epoch in range(config.epochs):
+            bar = tqdm(
+                total=config.epochs * per_epoch, initial=done * per_epoch, unit="it",
+                dynamic_ncols=True,
+            )  # fmt: skip
+        for epoch in range(done, config.epochs):
             model.train()
             start, total, correct, seen = time.perf_counter(), 0.0, 0, 0
             lr = opt.param_groups[0]["lr"]
@@ -432,6 +463,7 @@ def train_recognizer(
                 "seconds": time.perf_counter() - start,
             }
             log.append(entry)
+            _save_training_state(state_path, parts, run, epoch + 1, log, device)
             if on_epoch:
                 on_epoch(entry)
         if bar is not None:
@@ -456,7 +488,7 @@ def train_recognizer(
         "representation": train.representation,
         "frames": config.frames,
         "dataset": train.name,
-        "dataset_hash": dataset_hash(train),
+        "dataset_hash": run["dataset_hash"],
         "dataset_metadata": _metadata_summary(train.metadata),
         "test_dataset": test.name,
         "test_dataset_hash": dataset_hash(test),
@@ -465,7 +497,7 @@ def train_recognizer(
         "test_accuracy": accuracy(predictions, labels.numpy()),
         "test_accuracy_overall": float((predictions == labels.numpy()).mean()),
         "test_accuracy_per_class": {train.class_names[c]: a for c, a in per_class.items()},
-        "training": _jsonable(asdict(config)),
+        "training": run["config"],
         "iterations_per_epoch": per_epoch,
         "log": log,
     }
@@ -473,7 +505,71 @@ def train_recognizer(
     # the description first: weights on disk mean a complete recogniser
     write_text_atomic(path.with_suffix(".json"), text)
     save_tensors(path, model.state_dict(), {"format": RECOGNIZER_FORMAT})
+    state_path.unlink(missing_ok=True)
     return info
+
+
+def _rng_states(device: torch.device) -> dict[str, torch.Tensor]:
+    """torch's global generators, which dropout draws from."""
+    states = {"torch": torch.get_rng_state()}
+    if device.type == "cuda":
+        states["device"] = torch.cuda.get_rng_state(device)
+    return states
+
+
+def _save_training_state(
+    path: Path, parts: dict, run: dict, epochs: int, log: list[dict], device: torch.device
+) -> None:
+    """Write the model, optimiser, schedule, window sampler and RNG after ``epochs`` epochs."""
+    tensors: dict[str, torch.Tensor] = {}
+    layout: dict = {}
+    states = {name: part.state_dict() for name, part in parts.items()}
+    states["rng"] = _rng_states(device)
+    for name, state in states.items():
+        flat, layout[name] = flatten_state(name, state)
+        tensors.update(flat)
+    meta = {"iteration": epochs, "layout": layout, "recognizer_training": {**run, "log": log}}
+    save_tensors(path, tensors, meta)
+
+
+def _load_training_state(
+    path: Path, parts: dict, run: dict, device: torch.device
+) -> tuple[int, list[dict]]:
+    """Restore ``parts`` from `_save_training_state`'s file; returns (epochs done, log)."""
+    state, meta = load_training_state(path)
+    saved = meta.get("recognizer_training")
+    if not isinstance(saved, dict) or not isinstance(saved.get("log"), list):
+        raise CheckpointError(f"{path}: not the training state of a recogniser")
+    for key, what in (("dataset_hash", "training data"), ("config", "training config")):
+        mine, theirs = run[key], saved.get(key)
+        if key == "config" and isinstance(theirs, dict):  # another device is the same run
+            mine, theirs = {**mine, "device": None}, {**theirs, "device": None}
+        if mine != theirs:
+            raise CheckpointError(
+                f"{path}: the {what} differs from this run's ({theirs} vs {mine}); "
+                "resume with the same data and flags"
+            )
+    epochs = int(meta["iteration"])
+    if epochs != len(saved["log"]) or epochs > run["config"]["epochs"]:
+        raise CheckpointError(
+            f"{path}: {epochs} epochs done but {len(saved['log'])} logged "
+            f"(of {run['config']['epochs']})"
+        )
+    try:
+        sched = dict(state["scheduler"])
+        sched["milestones"] = Counter({int(k): int(v) for k, v in sched["milestones"].items()})
+        parts["model"].load_state_dict(state["model"])
+        parts["optimizer"].load_state_dict(state["optimizer"])
+        parts["scheduler"].load_state_dict(sched)
+        parts["sampler"].load_state_dict(state["sampler"])
+        torch.set_rng_state(state["rng"]["torch"])
+        if device.type == "cuda" and "device" in state["rng"]:
+            torch.cuda.set_rng_state(state["rng"]["device"], device)
+    except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as exc:
+        raise CheckpointError(
+            f"{path}: the training state does not fit this run ({one_line(exc)})"
+        ) from None
+    return epochs, saved["log"]
 
 
 def _jsonable(d: dict) -> dict:

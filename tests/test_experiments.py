@@ -579,7 +579,9 @@ def test_prerequisites_are_made_once_before_any_run(tmp_path, fake_main, monkeyp
     assert [c[0] for c in calls()] == ["prepare"]  # nothing after the failed one
     monkeypatch.delenv("FAKE_PREREQUISITE_FAIL")
     report = _runner(config, runs, main).run()
-    made = [c[0] for c in calls()]
+    first = calls()
+    made = [c[0] for c in first]
+    assert not any("--resume" in c for c in first)  # nothing to resume yet
     assert made[:2] == ["prepare", "train-recognizer"] and "prepare" not in made[2:]
     assert len(report["trained"]) == 4 and report["failed"] == []
     assert (tmp_path / "made" / "rec.safetensors").read_bytes() == b"weights"
@@ -596,6 +598,12 @@ def test_prerequisites_are_made_once_before_any_run(tmp_path, fake_main, monkeyp
     assert f"prerequisite {tmp_path / 'made' / 'rec.safetensors'}: missing (run makes" in printed
     _runner(config, runs, main).run()
     assert [c[0] for c in calls()] == ["train-recognizer"]
+    # a recogniser training killed before its end left its state: the next run resumes it
+    (tmp_path / "made" / "rec.safetensors").unlink()
+    (tmp_path / "made" / "rec.training_state.safetensors").write_bytes(b"-")
+    _runner(config, runs, main).run()
+    [call] = calls()
+    assert call[0] == "train-recognizer" and call[-1] == "--resume"
 
 
 @pytest.mark.parametrize(

@@ -29,6 +29,7 @@ from core.recognition import (
     make_optimizer,
     recalibrate_batch_norm,
     recognizer_output_path,
+    recognizer_state_path,
     synthetic_split,
     train_recognizer,
 )
@@ -216,6 +217,84 @@ def test_training_is_deterministic_by_seed(split, tmp_path):
     assert not all(torch.equal(wa[k], wc[k]) for k in wa)
 
 
+class _Killed(Exception):
+    """Stands for the process dying after an epoch's state was written."""
+
+
+def _kill_after_epoch(last: int):
+    def on_epoch(entry: dict) -> None:
+        if entry["epoch"] == last:
+            raise _Killed
+
+    return on_epoch
+
+
+def test_an_interrupted_training_resumes_bit_exactly(split, tmp_path):
+    train, test = split
+    # dropout on and a milestone after the cut: the RNG and the schedule cross the resume
+    config = RecognitionConfig(
+        epochs=3, iterations_per_epoch=2, milestones=(2,), dropout=0.5, seed=5, **TINY
+    )
+    whole = train_recognizer(train, test, tmp_path / "whole.safetensors", config)
+    assert not recognizer_state_path(tmp_path / "whole.safetensors").exists()  # removed at the end
+    cut = tmp_path / "cut.safetensors"
+    with pytest.raises(_Killed):
+        train_recognizer(train, test, cut, config, on_epoch=_kill_after_epoch(0))
+    state = recognizer_state_path(cut)
+    assert state.name == "cut.training_state.safetensors" and state.is_file()
+    assert not cut.exists() and not cut.with_suffix(".json").exists()
+    resumed = train_recognizer(train, test, cut, config, resume=True)
+    assert not state.exists()
+    wa, wb = (
+        load_recognizer(tmp_path / f"{k}.safetensors").model.state_dict() for k in ("whole", "cut")
+    )
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    untimed = [[{k: v for k, v in e.items() if k != "seconds"} for e in r["log"]]
+               for r in (whole, resumed)]  # fmt: skip
+    assert untimed[0] == untimed[1] and [e["lr"] for e in untimed[0]] == pytest.approx(
+        [0.1, 0.1, 0.01]
+    )
+    assert resumed["test_accuracy"] == whole["test_accuracy"]
+
+
+def test_resuming_with_other_flags_or_data_is_refused(split, tmp_path):
+    train, test = split
+    config = RecognitionConfig(epochs=2, iterations_per_epoch=1, dropout=0.0, seed=5, **TINY)
+    cut = tmp_path / "cut.safetensors"
+    with pytest.raises(_Killed):
+        train_recognizer(train, test, cut, config, on_epoch=_kill_after_epoch(0))
+    other = RecognitionConfig(epochs=2, iterations_per_epoch=1, dropout=0.0, seed=6, **TINY)
+    with pytest.raises(CheckpointError, match=r"cut.training_state.safetensors: the training "
+                       r"config differs .*'seed': 5.*'seed': 6"):  # fmt: skip
+        train_recognizer(train, test, cut, other, resume=True)
+    fewer = type(train)(**{**train.__dict__})
+    fewer.clips, fewer.labels = train.clips[:-1], train.labels[:-1]
+    with pytest.raises(CheckpointError, match="the training data differs"):
+        train_recognizer(fewer, test, cut, config, resume=True)
+    recognizer_state_path(cut).write_bytes(b"not a state")
+    with pytest.raises(CheckpointError, match="cut.training_state.safetensors"):
+        train_recognizer(train, test, cut, config, resume=True)
+    assert not cut.exists()
+
+
+def test_cli_train_recognizer_resume_needs_a_state_and_a_state_needs_resume(
+    monkeypatch, split, tmp_path, capsys
+):
+    monkeypatch.setattr(eval_cli, "_real_datasets", lambda data, persons: split)
+    out = tmp_path / "rec.safetensors"
+    args = _parse(["train-recognizer", "--epochs", "1", "--resume", "--out", str(out)])
+    assert run_subcommand(args) == 2
+    assert f"--resume: {tmp_path / 'rec.training_state.safetensors'} not found" in (
+        capsys.readouterr().err
+    )
+    (tmp_path / "rec.training_state.safetensors").write_bytes(b"-")
+    args = _parse(["train-recognizer", "--epochs", "1", "--out", str(out)])
+    assert run_subcommand(args) == 2
+    err = capsys.readouterr().err
+    assert "holds an unfinished training; pass --resume to continue it" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
 def test_load_recognizer_checks_the_format(trained, tmp_path):
     path, _ = trained
     with pytest.raises(CheckpointError, match="not found"):
@@ -374,7 +453,7 @@ def test_cli_train_recognizer_precision_auto_follows_the_cpu(
     monkeypatch.setattr(eval_cli, "_real_datasets", lambda data, persons: split)
     configs = []
 
-    def record(train, test, out, config, progress):  # the training itself is tested above
+    def record(train, test, out, config, progress, resume):  # the training is tested above
         configs.append(config)
         return {"test_accuracy": 1.0, "test_windows": 1}
 
