@@ -43,7 +43,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from core.atomic import remove_stale_temporaries, write_text_atomic
+from core.atomic import stale_temporaries, write_text_atomic
 from core.checkpoint import (
     CheckpointError,
     flatten_state,
@@ -420,7 +420,9 @@ def train_recognizer(
         parts = {"model": model, "optimizer": opt, "scheduler": sched, "sampler": sampler}
         done = 0
         if resume:
-            remove_stale_temporaries(path.parent)
+            for left in stale_temporaries(path.parent):  # this recogniser's, killed mid-write
+                if left.name.startswith(f".{path.stem}."):
+                    left.unlink(missing_ok=True)
             done, log = _load_training_state(state_path, parts, run, device)
         bar = None
         if progress:

@@ -243,7 +243,11 @@ def test_an_interrupted_training_resumes_bit_exactly(split, tmp_path):
     state = recognizer_state_path(cut)
     assert state.name == "cut.training_state.safetensors" and state.is_file()
     assert not cut.exists() and not cut.with_suffix(".json").exists()
+    left = tmp_path / ".cut.training_state.safetensors.k3j.tmp.safetensors"  # a killed write
+    other = tmp_path / ".whole.json.x1.tmp.json"  # another file's: not this run's to remove
+    left.write_bytes(b"-"), other.write_bytes(b"-")
     resumed = train_recognizer(train, test, cut, config, resume=True)
+    assert not left.exists() and other.exists()
     assert not state.exists()
     wa, wb = (
         load_recognizer(tmp_path / f"{k}.safetensors").model.state_dict() for k in ("whole", "cut")
