@@ -349,13 +349,7 @@ class TableRunner:
         with self._guard:
             self._stopping = True
             children = list(self._children)
-        for child in children:
-            child.terminate()
-        for child in children:
-            try:
-                child.wait(timeout=60)
-            except subprocess.TimeoutExpired:
-                child.kill()
+        _terminate(children)
 
     def _call(self, argv: list[str], log: Path) -> int:
         """Run ``main.py argv`` with its output in ``log``; its wall and CPU time go into
@@ -374,6 +368,9 @@ class TableRunner:
             started = time.perf_counter()
             try:
                 code, cpu = _wait_with_usage(child)
+            except BaseException:  # SIGTERM in the main thread, which runs the prerequisites
+                _terminate([child])
+                raise
             finally:
                 with self._guard:
                     self._children.discard(child)
@@ -455,6 +452,17 @@ class TableRunner:
                 return
         self.report["failed"].append(name)
         self.say(f"{name}: FAILED, {why}; see {log}")
+
+
+def _terminate(children: list[subprocess.Popen]) -> None:
+    """SIGTERM each child (its last checkpoint stays), then kill what is left after a minute."""
+    for child in children:
+        child.terminate()
+    for child in children:
+        try:
+            child.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            child.kill()
 
 
 def _resuming(prerequisite: Prerequisite) -> list[str]:

@@ -320,6 +320,10 @@ FAKE_MAIN = textwrap.dedent(
     if argv[0] in ("prepare", "train-recognizer"):
         if os.environ.get("FAKE_PREREQUISITE_FAIL"):
             sys.exit(3)
+        if os.environ.get("FAKE_PREREQUISITE_HANG"):  # a long training, until stopped
+            Path(os.environ["FAKE_PREREQUISITE_HANG"]).write_text(str(os.getpid()))
+            import time
+            time.sleep(600)
         out = Path(value("--out"))
         if argv[0] == "prepare":
             out.mkdir(parents=True)
@@ -604,6 +608,35 @@ def test_prerequisites_are_made_once_before_any_run(tmp_path, fake_main, monkeyp
     _runner(config, runs, main).run()
     [call] = calls()
     assert call[0] == "train-recognizer" and call[-1] == "--resume"
+
+
+def test_stopping_the_runner_stops_the_prerequisite_it_runs(tmp_path, fake_main, monkeypatch):
+    import threading
+
+    from cli.experiment import _raise_on_sigterm, load_checked
+
+    main, calls = fake_main
+    config = load_checked(write_table(tmp_path, _with_prerequisites(tmp_path)))
+    pid_file = tmp_path / "prerequisite.pid"
+    monkeypatch.setenv("FAKE_PREREQUISITE_HANG", str(pid_file))
+
+    def stop_when_started() -> None:  # what a session's end or `kill` does to the runner
+        deadline = time.monotonic() + 60
+        while not pid_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    previous = signal.signal(signal.SIGTERM, _raise_on_sigterm)  # as `experiment run` does
+    try:
+        threading.Thread(target=stop_when_started, daemon=True).start()
+        with pytest.raises(SystemExit):
+            _runner(config, tmp_path / "runs", main).run()
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    child = int(pid_file.read_text())
+    with pytest.raises(ProcessLookupError):  # terminated and reaped, not left running
+        os.kill(child, 0)
+    assert [c[0] for c in calls()] == ["prepare"]
 
 
 @pytest.mark.parametrize(
