@@ -304,9 +304,10 @@ class TableRunner:
                 continue
             log = self.runs / PREREQUISITES_FOLDER / (Path(output).name + ".log")
             log.parent.mkdir(parents=True, exist_ok=True)
+            argv = _resuming(prerequisite)
             self.say(f"{output}: making it for {config.name} "
-                     f"(main.py {shlex.join(prerequisite.argv)}); log {log}")  # fmt: skip
-            code = self._call(_resuming(prerequisite), log)
+                     f"(main.py {shlex.join(argv)}); log {log}")  # fmt: skip
+            code = self._call(argv, log)
             if code != 0 or not Path(output).exists():
                 self._failed(output, f"exited with status {code}", log)
                 return False
@@ -356,7 +357,7 @@ class TableRunner:
         ``costs.jsonl`` beside the log. Returns its exit status."""
         env = dict(os.environ, TQDM_MININTERVAL="30")  # a progress line per 30 s in the log
         with open(log, "a", encoding="utf-8") as stream:
-            stream.write(f"$ main.py {shlex.join(argv)}\n")
+            stream.write(f"{_line_start(log)}$ main.py {shlex.join(argv)}\n")
             stream.flush()
             with self._guard:
                 if self._stopping:
@@ -452,6 +453,16 @@ class TableRunner:
                 return
         self.report["failed"].append(name)
         self.say(f"{name}: FAILED, {why}; see {log}")
+
+
+def _line_start(log: Path) -> str:
+    """A newline where ``log`` ends inside a line (a killed run's last progress line, which
+    tqdm ends with ``\\r``), else nothing: each command's line starts a line."""
+    with open(log, "rb") as stream:
+        if stream.seek(0, os.SEEK_END) == 0:
+            return ""
+        stream.seek(-1, os.SEEK_END)
+        return "" if stream.read(1) == b"\n" else "\n"
 
 
 def _terminate(children: list[subprocess.Popen]) -> None:

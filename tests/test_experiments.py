@@ -605,9 +605,14 @@ def test_prerequisites_are_made_once_before_any_run(tmp_path, fake_main, monkeyp
     # a recogniser training killed before its end left its state: the next run resumes it
     (tmp_path / "made" / "rec.safetensors").unlink()
     (tmp_path / "made" / "rec.training_state.safetensors").write_bytes(b"-")
+    log = runs / "_prerequisites" / "rec.safetensors.log"
+    with open(log, "a") as stream:
+        stream.write(" 14%|#4        | 91/640 [00:37<1:53:42]\r")  # where the kill left it
     _runner(config, runs, main).run()
     [call] = calls()
     assert call[0] == "train-recognizer" and call[-1] == "--resume"
+    last = log.read_text().split("\n")[-2]
+    assert last.startswith("$ main.py train-recognizer ") and last.endswith(" --resume")
 
 
 def test_stopping_the_runner_stops_the_prerequisite_it_runs(tmp_path, fake_main, monkeypatch):
