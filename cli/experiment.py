@@ -637,9 +637,13 @@ def cmd_status(args: argparse.Namespace) -> int:
         print(f"{config.name}: {len(states)} runs ({summary}); budget {config.iterations} "
               f"iterations; runs under {args.runs}")  # fmt: skip
         for prerequisite in config.prerequisites:
-            made = Path(prerequisite.output).exists()
-            print(f"prerequisite {prerequisite.output}: "
-                  + ("present" if made else "missing (run makes it first)"))  # fmt: skip
+            if Path(prerequisite.output).exists():
+                made = "present"
+            elif "--resume" in _resuming(prerequisite)[len(prerequisite.argv) :]:
+                made = "missing, its training unfinished (run resumes it first)"
+            else:
+                made = "missing (run makes it first)"
+            print(f"prerequisite {prerequisite.output}: {made}")
         width = max(len(row.name) for row in config.rows)
         for state in states:
             progress = f"{state.iteration or 0}/{config.iterations}"

@@ -608,6 +608,10 @@ def test_prerequisites_are_made_once_before_any_run(tmp_path, fake_main, monkeyp
     log = runs / "_prerequisites" / "rec.safetensors.log"
     with open(log, "a") as stream:
         stream.write(" 14%|#4        | 91/640 [00:37<1:53:42]\r")  # where the kill left it
+    assert entry.main(["experiment", "status", str(config.path), "--runs", str(runs),
+                       "--results", str(tmp_path / "results")]) == 0  # fmt: skip
+    assert (f"prerequisite {tmp_path / 'made' / 'rec.safetensors'}: missing, its training "
+            "unfinished (run resumes it first)") in capsys.readouterr().out  # fmt: skip
     _runner(config, runs, main).run()
     [call] = calls()
     assert call[0] == "train-recognizer" and call[-1] == "--resume"
