@@ -305,6 +305,9 @@ def _add_train_arguments(t: argparse.ArgumentParser) -> None:
     t.add_argument("--persons", type=int, default=1)
     t.add_argument("--out", required=True, help="run folder (checkpoints, metrics.jsonl)")
     t.add_argument("--resume", action="store_true", help="continue from the run folder")
+    t.add_argument("--init-generator", default=None, metavar="MODEL",
+                   help="start the generator from this model's weights (same kind, config and "
+                   "classes; the persons may differ: docs/training.md); not with --resume")  # fmt: skip
     t.add_argument("--iterations", type=int, default=None,
                    help="default: the model's published budget, else 20000")  # fmt: skip
     t.add_argument("--batch-size", type=int, default=None,
@@ -437,6 +440,16 @@ def _run_info(out: Path) -> dict:
     return info
 
 
+def _validation_text(v: dict) -> str:
+    """One validation row (`Trainer.validate`) as the training log prints it."""
+    return (
+        f"validation accuracy {100 * v['val_accuracy']:.1f} %, FID_w {v['val_fid_w']:.3f}, "
+        f"FID_m {v['val_fid_m']:.3f}"
+        + (f", FID^a {v['val_fid_a']:.3f}" if "val_fid_a" in v else "")
+        + f" ({v['eval_seconds']:.1f} s)"
+    )
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     import torch
     import torch.distributed as dist
@@ -455,6 +468,10 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise UsageError(f"--resume: {state} not found")
     if not args.resume and state.exists():
         raise UsageError(f"{out} already holds a run; pass --resume to continue it")
+    if args.resume and args.init_generator:
+        raise UsageError(
+            "--init-generator starts a run; --resume continues one with its own weights"
+        )
     info = _run_info(out) if args.resume else {}
     kind_name = info.get("model", DEFAULT_KIND) if info else (args.model or DEFAULT_KIND)
     if args.model and args.model != kind_name:
@@ -515,6 +532,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             eval_per_class=args.eval_per_class,
             eval_raw=args.eval_raw,
             keep_best=args.keep_best,
+            init_generator=saved.get("init_generator"),  # a resumed run's, for the record
+            init_generator_sha256=saved.get("init_generator_sha256"),
             device=args.device,
             **ablations,
             **({"d_filter_norm": filter_norm} if filter_norm else {}),
@@ -565,6 +584,14 @@ def cmd_train(args: argparse.Namespace) -> int:
                 print(f"warning: {trainer.precision.warning}", file=sys.stderr)
         if args.resume:
             trainer.resume()
+        elif args.init_generator:
+            try:
+                row = trainer.start_from(args.init_generator)
+            except CheckpointError as exc:
+                raise UsageError(f"--init-generator: {exc}") from None
+            if row is not None and trainer.rank == 0:
+                print(f"iteration 0 (from {args.init_generator}): {_validation_text(row)}",
+                      file=sys.stderr)  # fmt: skip
         show = trainer.rank == 0
         bar = tqdm(total=config.iterations, initial=trainer.iteration, disable=not show,
                    unit="it", dynamic_ncols=True)  # fmt: skip
@@ -578,12 +605,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                 bar.set_postfix(d=f"{event.d_loss:.3f}", g=f"{event.g_loss:.3f}",
                                 real=f"{event.d_real:.2f}", fake=f"{event.d_fake:.2f}")  # fmt: skip
             if event.validation is not None and show:
-                v = event.validation
-                bar.write(f"iteration {event.iteration}: validation accuracy "
-                          f"{100 * v['val_accuracy']:.1f} %, FID_w {v['val_fid_w']:.3f}, "
-                          f"FID_m {v['val_fid_m']:.3f}"
-                          + (f", FID^a {v['val_fid_a']:.3f}" if "val_fid_a" in v else "")
-                          + f" ({v['eval_seconds']:.1f} s)")  # fmt: skip
+                bar.write(f"iteration {event.iteration}: {_validation_text(event.validation)}")
         bar.update(trainer.iteration - last)
         bar.close()
         if show:

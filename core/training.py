@@ -21,7 +21,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
@@ -56,6 +56,7 @@ from core.models.kernels import (
 from core.models.kinds import DEFAULT_KIND, Body, get_kind, kind_of_config, representation_of
 from core.run_folder import TRAINING_STATE
 from core.validation import ValidationScorer, ValidationScores, ValidationSet, check_disjoint
+from core.warm_start import initial_weights
 
 LossKind = Literal["hinge", "wgan-gp"]
 BEST = "best"  # the run folder's sub-folder for the best-scoring sampling weights
@@ -119,6 +120,9 @@ class TrainingConfig:
     eval_per_class: int = 20
     eval_raw: bool = False  # with a weight average, also score the raw weights (twice the cost)
     keep_best: str | None = None  # "fid_w", "accuracy" or "fid_a": keep best/model.safetensors
+    # the model file G started from (`start_from`; None: random init) and its weights' sha256
+    init_generator: str | None = None
+    init_generator_sha256: str | None = None
 
     def __post_init__(self) -> None:
         self.betas = tuple(float(b) for b in self.betas)  # YAML/JSON ints break Adam
@@ -384,6 +388,32 @@ class Trainer:
                 f"{self.kind.name} output {representation_of(g)!r} does not match dataset {ds.name!r}, whose "
                 f"clips are in the {ds.representation!r} representation"
             )
+
+    def start_from(self, path: str | os.PathLike) -> dict | None:
+        """Before the first iteration: G takes the weights of the model at ``path``
+        (`core.warm_start`: same kind, config and classes; the persons may differ), the
+        weight average restarts from them, and, with in-training evaluation, they are
+        scored as iteration 0 (the row is logged, returned, and may become best/)."""
+        if self.iteration:
+            raise ValueError("start_from: the run has already trained")
+        start = initial_weights(
+            path, self.kind, self.g_config.to_dict(), list(self.dataset.class_names),
+            self.generator.state_dict(),
+        )  # fmt: skip
+        self.generator.load_state_dict(start.state)
+        if self.average is not None:
+            self.average = WeightAverage(
+                self.generator, self.config.ema_decay, self.config.ema_warmup
+            )
+        self.config = replace(
+            self.config, init_generator=start.source, init_generator_sha256=start.sha256
+        )
+        if self.scorer is None:
+            return None
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        row = self.validate()
+        self._log_row(row)
+        return row
 
     # --- one iteration ---------------------------------------------------------------
 
