@@ -1,0 +1,144 @@
+"""A run's generator started from a trained model (``train --init-generator``): the weights
+it takes, the person tables fitted to another person count, the refusals, the score at
+iteration 0 and the record in the run's files."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import pytest
+import torch
+from toy_data import SMALL_D_WIDTHS, small_generator_config, toy_dataset, write_toy_cache
+
+from core.checkpoint import CheckpointError, load_model_files
+from core.data.cache import file_sha256
+from core.data.dataset import synthetic_dataset
+from core.training import BEST, Trainer, TrainingConfig
+from core.validation import validation_for
+from core.warm_start import person_rows
+from main import main
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+
+def make_trainer(out, dataset, iterations=1, validation=None, **overrides):
+    config = TrainingConfig(iterations=iterations, batch_size=4, checkpoint_every=1,
+                            log_every=1, seed=3, precision="fp32", **overrides)  # fmt: skip
+    return Trainer(dataset, out, config, generator_config=small_generator_config(dataset),
+                   discriminator_widths=SMALL_D_WIDTHS, validation=validation)  # fmt: skip
+
+
+def trained_model(folder, persons=2, classes=3):
+    make_trainer(folder, toy_dataset(persons, classes=classes)).run()
+    return folder / "model.safetensors"
+
+
+def test_person_rows_keep_the_first_rows_and_add_their_mean():
+    table = torch.arange(12.0).view(3, 4)
+    assert torch.equal(person_rows(table, 2), table[:2])
+    grown = person_rows(table, 5)
+    assert grown.shape == (5, 4)
+    assert torch.equal(grown[:3], table)
+    mean = torch.tensor([4.0, 5.0, 6.0, 7.0])  # (0+4+8)/3, ...
+    assert torch.equal(grown[3], mean) and torch.equal(grown[4], mean)
+
+
+@pytest.mark.parametrize("persons", [2, 3])
+def test_the_generator_takes_the_source_weights(tmp_path, persons):
+    source = trained_model(tmp_path / "src")
+    saved, _ = load_model_files(source)
+    trainer = make_trainer(tmp_path / "run", toy_dataset(persons))
+    assert trainer.start_from(source) is None  # no validation split: nothing scored
+    state = trainer.generator.state_dict()
+    assert set(state) == set(saved)
+    for key, value in state.items():
+        if key == "positions.person":
+            rows = saved[key]
+            want = rows if persons == 2 else torch.cat([rows, rows.mean(0, keepdim=True)])
+            assert torch.equal(value, want)
+        else:
+            assert torch.equal(value, saved[key]), key
+    assert trainer.config.init_generator == str(source)
+    assert trainer.config.init_generator_sha256 == file_sha256(source)
+    trainer.run()
+    written = json.loads((tmp_path / "run" / "model.json").read_text())["training"]
+    assert written["init_generator"] == str(source)
+
+
+def test_the_weight_average_starts_from_the_source(tmp_path):
+    source = trained_model(tmp_path / "src")
+    saved, _ = load_model_files(source)
+    trainer = make_trainer(tmp_path / "run", toy_dataset(2), ema_decay=0.9)
+    trainer.start_from(source)
+    assert all(torch.equal(saved[k], v) for k, v in trainer.average.averaged.items())
+
+
+def test_a_source_that_does_not_fit_is_refused(tmp_path):
+    source = trained_model(tmp_path / "src")
+    other_classes = make_trainer(tmp_path / "a", toy_dataset(2, classes=2))
+    with pytest.raises(CheckpointError, match="config field 'num_classes' is 3, this run's is 2"):
+        other_classes.start_from(source)
+    data = toy_dataset(2)
+    wider = Trainer(
+        data, tmp_path / "b", TrainingConfig(iterations=1, batch_size=4, precision="fp32"),
+        generator_config=small_generator_config(data, width=48),
+        discriminator_widths=SMALL_D_WIDTHS,
+    )  # fmt: skip
+    with pytest.raises(CheckpointError, match="config field 'width' is 32, this run's is 48"):
+        wider.start_from(source)
+    one_person = make_trainer(tmp_path / "c", toy_dataset(1))  # one table, no person rows
+    with pytest.raises(CheckpointError, match="tensor 'positions.table' is missing"):
+        one_person.start_from(source)
+    with pytest.raises(CheckpointError, match="model file not found"):
+        make_trainer(tmp_path / "d", toy_dataset(2)).start_from(tmp_path / "none.safetensors")
+    trained = make_trainer(tmp_path / "e", toy_dataset(2), iterations=2)
+    trained.run()
+    with pytest.raises(ValueError, match="already trained"):
+        trained.start_from(source)
+
+
+def test_the_starting_weights_are_scored_as_iteration_0_and_can_be_the_best(tmp_path):
+    training = synthetic_dataset(2, seed=0, clips_per_action=1)
+    validation = validation_for("synthetic", training)
+    validation = replace(validation, split=synthetic_dataset(2, seed=2, clips_per_action=2))
+    make_trainer(tmp_path / "src", training).run()
+    trainer = make_trainer(tmp_path / "run", training, iterations=2, validation=validation,
+                           eval_every=2, eval_per_class=2, keep_best="fid_w")  # fmt: skip
+    row = trainer.start_from(tmp_path / "src" / "model.safetensors")
+    assert row["iteration"] == 0
+    trainer.run()
+    rows = [json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    scored = [r for r in rows if "val_fid_w" in r]
+    assert [r["iteration"] for r in scored] == [0, 2]
+    assert scored[0] == row
+    best = min(scored, key=lambda r: r["val_fid_w"])
+    kept = json.loads((tmp_path / "run" / BEST / "best.json").read_text())
+    assert kept["iteration"] == best["iteration"]
+
+
+def test_command_line_starts_resumes_and_refuses(tmp_path, capsys):
+    cache2, cache3 = tmp_path / "cache2", tmp_path / "cache3"
+    write_toy_cache(cache2, persons=2)
+    write_toy_cache(cache3, persons=3)
+    base = ["train", "--batch-size", "4", "--kernels", "reference", "--precision", "fp32",
+            "--eval-every", "0"]  # fmt: skip
+    src = tmp_path / "src"
+    assert main([*base, "--data", str(cache2), "--persons", "2", "--out", str(src),
+                 "--iterations", "1"]) == 0  # fmt: skip
+    run = ["--data", str(cache3), "--persons", "3", "--out", str(tmp_path / "run")]
+    model = str(src / "model.safetensors")
+    assert main([*base, *run, "--iterations", "1", "--init-generator", model]) == 0
+    assert main([*base, *run, "--iterations", "2", "--resume"]) == 0
+    training = json.loads((tmp_path / "run" / "model.json").read_text())["training"]
+    assert training["init_generator"] == model
+    assert json.loads((tmp_path / "run" / "model.json").read_text())["iteration"] == 2
+    capsys.readouterr()
+    assert main([*base, *run, "--iterations", "3", "--resume", "--init-generator", model]) == 2
+    assert "--init-generator starts a run" in capsys.readouterr().err
+    missing = ["--out", str(tmp_path / "r2"), "--init-generator", str(tmp_path / "no.safetensors")]
+    assert (
+        main([*base, "--data", str(cache3), "--persons", "3", "--iterations", "1", *missing]) == 2
+    )
+    last = capsys.readouterr().err.splitlines()[-1]
+    assert last.startswith("error: --init-generator:") and last.endswith("model file not found")
