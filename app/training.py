@@ -60,7 +60,8 @@ class TrainingRequest:
     (with the ``model`` kind's published settings underneath). ``model`` names the kind
     (`core.models.kinds`); ``model_options`` are fields of its config for a new run (the
     ablation switches: ``tokens``, ``positional_encoding``, ``interaction``,
-    ``shared_latent``).
+    ``shared_latent``). ``init_generator``: a model file a new run's generator starts from
+    (`Trainer.start_from`; None: a random initialisation).
     """
 
     out_dir: Path
@@ -75,6 +76,7 @@ class TrainingRequest:
     options: dict = field(default_factory=dict)
     model: str = "actformer"
     model_options: dict = field(default_factory=dict)
+    init_generator: Path | None = None
 
     def training_config(self, **saved) -> TrainingConfig:
         """The run's `TrainingConfig`: ``saved`` (a resumed run's settings) overridden by the
@@ -175,6 +177,10 @@ def prepare_request(request: TrainingRequest) -> TrainingRequest:
     if request.iterations < 1 or request.batch_size < 1:
         raise ValueError("iterations and batch size must be at least 1")
     folder = Path(request.out_dir)
+    if request.resume and request.init_generator is not None:
+        raise ValueError("a resumed run keeps its own weights: clear 'Start from' to resume")
+    if request.init_generator is not None and not Path(request.init_generator).is_file():
+        raise ValueError(f"{request.init_generator}: model file not found ('Start from')")
     if request.resume:
         if not can_resume(folder):
             raise ValueError(f"{folder}: no training state to resume ({TRAINING_STATE})")
@@ -265,6 +271,8 @@ class _Worker(QObject):
                 self.note.emit(note)
             if self.request.resume:
                 trainer.resume()
+            elif self.request.init_generator is not None:  # scored as iteration 0 if scoring
+                trainer.start_from(self.request.init_generator)
             with QMutexLocker(self._mutex):
                 self.trainer = trainer
                 if self._stop:

@@ -397,3 +397,27 @@ def test_the_default_factory_builds_the_kind_and_switches_of_the_request(tmp_pat
     trainer = default_trainer_factory(request)
     assert trainer.kind.name == "actformer" and trainer.g_config.interaction == "concat"
     assert trainer.d_config.pooling == "avg"
+
+
+def test_a_new_run_can_start_from_a_model(qtbot, panel, factory, dataset, tmp_path) -> None:
+    from core.training import TrainingConfig
+
+    source = tmp_path / "src"
+    Trainer(dataset, source, TrainingConfig(iterations=1, batch_size=4, precision="fp32"),
+            generator_config=small_generator_config(dataset),
+            discriminator_widths=SMALL_D_WIDTHS).run()  # fmt: skip
+    panel.init_edit.setText(str(tmp_path / "missing.safetensors"))
+    assert not panel.start()
+    assert panel.errors[-1][1].endswith("missing.safetensors: model file not found ('Start from')")
+    panel.init_edit.setText(str(source / "model.safetensors"))
+    panel.start_button.click()
+    qtbot.waitUntil(lambda: panel.controller.last_iteration >= 2, timeout=WAIT_MS)
+    assert factory.built[-1].init_generator == source / "model.safetensors"
+    panel.stop_button.click()
+    qtbot.waitUntil(lambda: not panel.controller.active, timeout=WAIT_MS)
+    run = json.loads((tmp_path / "run" / "run.json").read_text())["training"]
+    assert run["init_generator"] == str(source / "model.safetensors")
+    assert len(panel.errors) == 1  # the missing file only
+    panel.start_button.setEnabled(True)
+    assert panel.start(resume=True)  # 'Start from' is for new runs: a resume ignores it
+    assert panel.controller.request.init_generator is None

@@ -294,6 +294,18 @@ class TrainingPanel(QWidget):
         folder_row = QHBoxLayout()
         folder_row.addWidget(self.folder_edit, stretch=1)
         folder_row.addWidget(self.browse_button)
+        self.init_edit = QLineEdit(box)
+        self.init_edit.setPlaceholderText("random initialisation")
+        self.init_edit.setToolTip(
+            "A model file (.safetensors) the new run's generator starts from: same model kind, "
+            "config and actions; the persons may differ. Empty: random weights"
+        )
+        self.init_button = QPushButton("…", box)
+        self.init_button.setToolTip("Choose the model to start from")
+        self.init_button.clicked.connect(self._browse_init)
+        init_row = QHBoxLayout()
+        init_row.addWidget(self.init_edit, stretch=1)
+        init_row.addWidget(self.init_button)
         form.addRow("Data", self.data_box)
         form.addRow(self.data_info)
         form.addRow("Persons", self.persons_box)
@@ -321,6 +333,7 @@ class TrainingPanel(QWidget):
         form.addRow("Weight average", self.ema_spin)
         form.addRow("Score every", self.eval_spin)
         form.addRow("Folder", folder_row)
+        form.addRow("Start from", init_row)
         return box
 
     def _build_model_box(self) -> QGroupBox:
@@ -421,7 +434,13 @@ class TrainingPanel(QWidget):
             options={} if resume else self.training_options(),
             model=self.model_box.currentData(),
             model_options={} if resume else self.model_options(),
+            init_generator=None if resume else self.init_generator(),
         )
+
+    def init_generator(self) -> Path | None:
+        """The model a new run starts from ('Start from'; None: random weights)."""
+        text = self.init_edit.text().strip()
+        return Path(text).expanduser() if text else None
 
     def training_options(self) -> dict:
         """The kernels, precision, weight average and scoring period chosen for a new run
@@ -609,6 +628,14 @@ class TrainingPanel(QWidget):
         )
         self._update_switches()  # the switches that need several persons
 
+    def _browse_init(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(
+            self, "Start from model", self.init_edit.text() or str(Path.cwd()),
+            "Models (*.safetensors)",
+        )  # fmt: skip
+        if path:
+            self.init_edit.setText(path)
+
     def _ask_folder(self, start: str) -> str | None:
         folder = QFileDialog.getExistingDirectory(self, "Run folder", start)
         return folder or None
@@ -624,7 +651,9 @@ class TrainingPanel(QWidget):
     def _on_started(self, first: int, total: int) -> None:
         self.total = total
         self._rate_samples = [(time.monotonic(), first)]
-        if first > 0:  # a resumed run: its history (the log was cut back to the checkpoint)
+        # a resumed run's history (the log was cut back to the checkpoint), or the score of
+        # the weights a new run started from (iteration 0)
+        if first > 0 or self.controller.request.init_generator is not None:
             from viewers.training_plot import read_metrics  # matplotlib: only when needed
 
             try:
