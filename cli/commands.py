@@ -316,6 +316,10 @@ def _add_train_arguments(t: argparse.ArgumentParser) -> None:
     t.add_argument("--lr", type=float, default=None,
                    help="Adam learning rate (default: the model's published one); betas are "
                    "(0, 0.999) for GAN kinds, (0.9, 0.999) for VAE kinds")  # fmt: skip
+    t.add_argument("--d-warmup", type=int, default=None, metavar="N",
+                   help="the first N iterations train the discriminator only (default 0; for a "
+                   "fresh discriminator facing an --init-generator model); --resume keeps the "
+                   "run's own")  # fmt: skip
     t.add_argument("--seed", type=seed_argument, default=0, help="0..2^31-1")
     t.add_argument("--checkpoint-every", type=int, default=500)
     t.add_argument("--log-every", type=int, default=10)
@@ -477,6 +481,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.model and args.model != kind_name:
         raise UsageError(f"--model {args.model}: the run in {out} trains --model {kind_name}")
     kind = get_kind(kind_name)
+    if args.d_warmup and kind.family != "gan":
+        raise UsageError(f"--d-warmup: model {kind.name} has no discriminator")
     model_fields, training_fields = model_flags_given(args, kind.name)
     check_ablation_flags(model_fields, training_fields, _run_persons(info, args.persons))
     distributed = int(os.environ.get("WORLD_SIZE", "1")) > 1
@@ -532,6 +538,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             eval_per_class=args.eval_per_class,
             eval_raw=args.eval_raw,
             keep_best=args.keep_best,
+            d_warmup=args.d_warmup if args.d_warmup is not None else saved.get("d_warmup", 0),
             init_generator=saved.get("init_generator"),  # a resumed run's, for the record
             init_generator_sha256=saved.get("init_generator_sha256"),
             device=args.device,

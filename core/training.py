@@ -88,6 +88,9 @@ class TrainingConfig:
     iterations: int = 20000
     batch_size: int = 64
     d_steps: int = 4
+    # the first d_warmup iterations train D only (G, its optimiser and average unchanged):
+    # a fresh D first learns to tell a trained G's samples (start_from) from real ones
+    d_warmup: int = 0
     lr: float = 2e-4
     betas: tuple[float, float] = (0.0, 0.999)
     loss: LossKind = "hinge"  # the authors' code; "wgan-gp" is the paper's text
@@ -128,8 +131,8 @@ class TrainingConfig:
         self.betas = tuple(float(b) for b in self.betas)  # YAML/JSON ints break Adam
         if self.loss not in ("hinge", "wgan-gp"):
             raise ValueError(f"loss must be 'hinge' or 'wgan-gp', got {self.loss!r}")
-        if self.batch_size < 1 or self.d_steps < 1 or self.iterations < 0:
-            raise ValueError("batch_size and d_steps must be ≥ 1, iterations ≥ 0")
+        if self.batch_size < 1 or self.d_steps < 1 or self.iterations < 0 or self.d_warmup < 0:
+            raise ValueError("batch_size and d_steps must be ≥ 1, iterations and d_warmup ≥ 0")
         if self.precision not in PRECISIONS:
             raise ValueError(
                 f"precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}"
@@ -523,13 +526,15 @@ class Trainer:
         z, labels = self._noise(b)
         z, labels = self._my_slice(z), self._my_slice(labels)
         self.discriminator.requires_grad_(False)
-        with self._autocast():
+        g_step = self.iteration >= cfg.d_warmup  # during the warm-up G's loss is only logged
+        with self._autocast(), torch.set_grad_enabled(g_step):
             g_loss = -self.discriminator(self._g_train(z, labels), labels).float().mean()
-        self.g_opt.zero_grad(set_to_none=True)
-        g_loss.backward()
-        self.g_opt.step()
-        if self.average is not None:
-            self.average.update(self.generator)
+        if g_step:
+            self.g_opt.zero_grad(set_to_none=True)
+            g_loss.backward()
+            self.g_opt.step()
+            if self.average is not None:
+                self.average.update(self.generator)
         self.discriminator.requires_grad_(True)
         stats = torch.stack([d_loss.detach(), g_loss.detach(), d_real.mean(), d_fake.mean()])
         if self.world > 1:

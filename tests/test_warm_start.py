@@ -142,3 +142,39 @@ def test_command_line_starts_resumes_and_refuses(tmp_path, capsys):
     )
     last = capsys.readouterr().err.splitlines()[-1]
     assert last.startswith("error: --init-generator:") and last.endswith("model file not found")
+
+
+def test_the_discriminator_warm_up_leaves_the_generator_alone(tmp_path):
+    source = trained_model(tmp_path / "src")
+    saved, _ = load_model_files(source)
+    trainer = make_trainer(tmp_path / "run", toy_dataset(2), iterations=2, d_warmup=2)
+    trainer.start_from(source)
+    d_before = {k: v.clone() for k, v in trainer.discriminator.state_dict().items()}
+    values = trainer.train_iteration(), trainer.train_iteration()
+    assert all(torch.isfinite(torch.tensor(v["g_loss"])) for v in values)  # logged, not used
+    # the weights stay; the spectral norms' power-iteration vectors (buffers) go on updating
+    weights = dict(trainer.generator.named_parameters())
+    assert weights and all(torch.equal(v, saved[k]) for k, v in weights.items())
+    assert not all(
+        torch.equal(v, d_before[k]) for k, v in trainer.discriminator.state_dict().items()
+    )
+    trainer.train_iteration()  # the third: G's first step
+    assert not torch.equal(trainer.generator.state_dict()["head.bias"], saved["head.bias"])
+
+
+def test_a_resume_inside_the_warm_up_is_bit_exact(tmp_path):
+    source = trained_model(tmp_path / "src")
+    straight = make_trainer(tmp_path / "a", toy_dataset(2), iterations=3, d_warmup=2)
+    straight.start_from(source)
+    straight.run()
+    first = make_trainer(tmp_path / "b", toy_dataset(2), iterations=1, d_warmup=2)
+    first.start_from(source)
+    first.run()
+    resumed = make_trainer(tmp_path / "b", toy_dataset(2), iterations=3, d_warmup=2)
+    resumed.resume()
+    resumed.run()
+    for a, b in (
+        (straight.generator, resumed.generator),
+        (straight.discriminator, resumed.discriminator),
+    ):
+        assert all(torch.equal(v, b.state_dict()[k]) for k, v in a.state_dict().items())
