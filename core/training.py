@@ -297,6 +297,8 @@ class Trainer:
             dataset.skeleton, dataset.bone_lengths, dataset.metadata.get("rest_joints")
         )
         gan = self.kind.family == "gan"
+        if config.d_warmup and not gan:
+            raise ValueError(f"d_warmup: model {self.kind.name} has no discriminator")
         self.d_config = None
         if gan:
             self.d_config = self.kind.discriminator_config(

@@ -228,6 +228,7 @@ def test_kernels_and_precision_go_to_new_runs_only(panel) -> None:
     request = panel.request()
     panel.ema_spin.setValue(0.99)
     panel.eval_spin.setValue(0)
+    panel.warmup_spin.setValue(30)
     assert request.options == {"kernels": "reference", "precision": "fp32"} | {
         "ema_decay": 0.0,
         "eval_every": 500,
@@ -235,7 +236,7 @@ def test_kernels_and_precision_go_to_new_runs_only(panel) -> None:
     request = panel.request()
     config = request.training_config()
     assert (config.kernels, config.precision) == ("reference", "fp32")
-    assert (config.ema_decay, config.eval_every) == (0.99, 0)
+    assert (config.ema_decay, config.eval_every, config.d_warmup) == (0.99, 0, 30)
     assert panel.request(resume=True).options == {}  # a resumed run keeps its own
 
 

@@ -303,6 +303,13 @@ class TrainingPanel(QWidget):
         self.init_button = QPushButton("…", box)
         self.init_button.setToolTip("Choose the model to start from")
         self.init_button.clicked.connect(self._browse_init)
+        self.warmup_spin = QSpinBox(box)
+        self.warmup_spin.setRange(0, 1_000_000)
+        self.warmup_spin.setSpecialValueText("none")
+        self.warmup_spin.setToolTip(
+            "Iterations at the start that train the discriminator only, the generator held: "
+            "for a run that starts from a model (GAN kinds)"
+        )
         init_row = QHBoxLayout()
         init_row.addWidget(self.init_edit, stretch=1)
         init_row.addWidget(self.init_button)
@@ -334,6 +341,7 @@ class TrainingPanel(QWidget):
         form.addRow("Score every", self.eval_spin)
         form.addRow("Folder", folder_row)
         form.addRow("Start from", init_row)
+        form.addRow("D warm-up", self.warmup_spin)
         return box
 
     def _build_model_box(self) -> QGroupBox:
@@ -450,6 +458,7 @@ class TrainingPanel(QWidget):
             "precision": self.precision_box.currentData(),
             "ema_decay": self.ema_spin.value(),
             "eval_every": self.eval_spin.value(),
+            **({"d_warmup": self.warmup_spin.value()} if self._warmup_applies() else {}),
             **self._switch_values(model=False),
         }
 
@@ -503,6 +512,11 @@ class TrainingPanel(QWidget):
             widget.setEnabled(idle and not why)
             widget.setToolTip(switch.paper + (f" — off here: {why}" if why else ""))
         self.model_box.setEnabled(idle)
+        self.warmup_spin.setEnabled(idle and self.model_box.currentData() in GAN_KINDS)
+
+    def _warmup_applies(self) -> bool:
+        """A discriminator warm-up is asked for and the model kind has a discriminator."""
+        return bool(self.warmup_spin.value()) and self.model_box.currentData() in GAN_KINDS
 
     def start(self, resume: bool = False) -> bool:
         """Start a new run (or resume the folder's); errors are reported. Returns whether
