@@ -178,3 +178,11 @@ def test_a_resume_inside_the_warm_up_is_bit_exact(tmp_path):
         (straight.discriminator, resumed.discriminator),
     ):
         assert all(torch.equal(v, b.state_dict()[k]) for k, v in a.state_dict().items())
+
+
+def test_a_model_without_discriminator_refuses_a_warm_up(tmp_path, capsys):
+    with pytest.raises(ValueError, match="d_warmup: model actor has no discriminator"):
+        Trainer(toy_dataset(1), tmp_path, TrainingConfig(d_warmup=1), model="actor")
+    args = ["train", "--model", "actor", "--out", str(tmp_path / "r"), "--d-warmup", "5"]
+    assert main(args) == 2
+    assert capsys.readouterr().err.strip() == "error: --d-warmup: model actor has no discriminator"
