@@ -562,7 +562,8 @@ class Trainer:
     def steps(self, on_progress: Callable[[Progress], None] | None = None) -> Iterator[Progress]:
         """Train until ``config.iterations`` (or a stop request), yielding logged iterations.
 
-        A checkpoint is written every ``checkpoint_every`` iterations and at the end.
+        A checkpoint is written every ``checkpoint_every`` iterations and at the end (also
+        at iteration 0: ``iterations=0`` after `start_from` writes the adapted model).
         """
         cfg = self.config
         self.out_dir.mkdir(parents=True, exist_ok=True)
@@ -585,7 +586,7 @@ class Trainer:
                 if on_progress:
                     on_progress(event)
                 yield event
-        if self.iteration % cfg.checkpoint_every:
+        if self.iteration % cfg.checkpoint_every or not (self.out_dir / TRAINING_STATE).exists():
             self.save()
 
     def run(self) -> int:

@@ -66,6 +66,17 @@ def test_the_generator_takes_the_source_weights(tmp_path, persons):
     assert written["init_generator"] == str(source)
 
 
+def test_zero_iterations_write_the_adapted_model(tmp_path):
+    source = trained_model(tmp_path / "src")
+    trainer = make_trainer(tmp_path / "run", toy_dataset(3), iterations=0)
+    trainer.start_from(source)
+    assert trainer.run() == 0
+    written, info = load_model_files(tmp_path / "run" / "model.safetensors")
+    assert info["iteration"] == 0 and info["persons"] == 3
+    assert all(torch.equal(v, trainer.generator.state_dict()[k]) for k, v in written.items())
+    assert (tmp_path / "run" / "training_state.safetensors").exists()
+
+
 def test_the_weight_average_starts_from_the_source(tmp_path):
     source = trained_model(tmp_path / "src")
     saved, _ = load_model_files(source)
