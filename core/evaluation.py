@@ -22,6 +22,10 @@ Protocol (`evaluate`):
 5. With the training split given: the memorisation check (`core.memorisation`) of up to
    `MEMORISATION_PER_CLASS` generated samples and real reference samples per class, all
    turned into joints with the training split's mean bone lengths.
+6. With two or more persons: the closest pair of persons in every generated sample and
+   real reference sample (`core.person_separation`), in joints with the real data's mean
+   bone lengths: a generator that draws two persons on top of each other scores well on
+   the recogniser metrics and shows here.
 
 With fewer samples per class than feature dimensions (the protocol's 100 vs 256) the
 per-class covariances are singular; the FID is still defined and computed exactly, and the
@@ -51,6 +55,7 @@ from core.metrics import (
     multimodality,
     per_class_accuracy,
 )
+from core.person_separation import closest_pair_distances, separation_summary
 from core.recognition import TrainedRecognizer, clip_windows, dataset_hash
 from core.representations import limbs_to_joints
 
@@ -327,6 +332,12 @@ def evaluate(
                 training, generated, gen_labels, windows[sample_idx], window_labels[sample_idx]
             )
             report("memorisation", 1, 1)
+    separation = None
+    if sampler.persons >= 2:
+        if real.representation != "limbs":
+            notes.append(f"person separation skipped: {real.representation} clips")
+        else:
+            separation = separation_check(real, generated, windows[sample_idx])
     return {
         "generator": getattr(sampler, "source", "") or "(in memory)",
         "recognizer": recognizer.source or "(in memory)",
@@ -356,8 +367,20 @@ def evaluate(
         "generated": gen_metrics,
         "real": real_metrics,
         "memorisation": memorisation,
+        "separation": separation,
         "notes": notes,
     }
+
+
+def separation_check(real: MotionDataset, generated: torch.Tensor, samples: torch.Tensor) -> dict:
+    """Closest-pair distances of generated and real ``(n, P, T, V, 3)`` limb windows, in
+    joints with ``real``'s mean bone lengths (`core.person_separation.separation_summary`)."""
+
+    def distances(limbs: torch.Tensor) -> np.ndarray:
+        joints = limbs_to_joints(limbs.float(), real.bone_lengths, real.skeleton)
+        return closest_pair_distances(joints.numpy())
+
+    return separation_summary(distances(generated), distances(samples))
 
 
 def _first_per_class(labels: np.ndarray, count: int) -> np.ndarray:
@@ -446,6 +469,16 @@ def report_markdown(result: dict) -> str:
             f"{memo['generated_median_m']:.3f} (5th percentile {memo['generated_p5_m']:.3f}), "
             f"held-out real median {memo['real_median_m']:.3f} (5th percentile "
             f"{memo['real_p5_m']:.3f}); ratio {_fmt(memo['ratio'], 2)} (near 0: copies).",
+        ]
+    apart = result.get("separation")
+    if apart:
+        lines += [
+            "",
+            "Closest pair of persons (mean per-joint distance, m): generated median "
+            f"{apart['generated_median_m']:.3f} (5th percentile {apart['generated_p5_m']:.3f}), "
+            f"real median {apart['real_median_m']:.3f} (5th percentile "
+            f"{apart['real_p5_m']:.3f}); ratio {_fmt(apart['ratio'], 2)} (near 0: persons "
+            "drawn on top of each other).",
         ]
     lines += [f"Note: {n}" for n in result.get("notes", [])]
     return "\n".join(lines) + "\n"

@@ -103,6 +103,11 @@ def test_evaluates_on_a_worker_and_shows_core_evaluations_values(
         _assert_shows(panel, expected)
         assert "model.safetensors · ACTOR" in panel.header_label.text()
         assert "ratio" in panel.memorisation_label.text()
+        apart = expected["separation"]  # two persons: the closest pair is measured
+        assert panel.report["separation"] == pytest.approx(apart)
+        assert f"generated median {apart['generated_median_m']:.3f} m" in (
+            panel.separation_label.text()
+        )
     finally:
         panel.close_runner()
         _close(panel)

@@ -357,6 +357,7 @@ def test_generator_ignoring_labels_scores_worse(split, trained):
     assert good["sizes"]["generated"] == 80 and good["feature_dim"] == 32
     assert np.isfinite(g["fid_a"]) and np.isfinite(b["fid_a"])  # FID_w-like: marginals agree
     assert good["notes"] and "n ≤ d" in good["notes"][0]
+    assert good["separation"] is None  # one person: no pair to measure
     assert json.loads(json.dumps(good)) == good
     again = evaluate(FakeSampler(train, True), recognizer, test, **kw)
     assert again == good

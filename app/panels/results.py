@@ -474,10 +474,15 @@ class ResultsPanel(QWidget):
         self.table.setVerticalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
         self.memorisation_label = QLabel(results)
         self.memorisation_label.setWordWrap(True)
+        self.separation_label = QLabel(results)
+        self.separation_label.setWordWrap(True)
         self.notes_label = QLabel(results)
         self.notes_label.setWordWrap(True)
         self.notes_label.setStyleSheet("color: #606060")
-        for widget in (self.header_label, self.table, self.memorisation_label, self.notes_label):
+        for widget in (
+            self.header_label, self.table, self.memorisation_label, self.separation_label,
+            self.notes_label,
+        ):  # fmt: skip
             results_layout.addWidget(widget)
         results_layout.addStretch(1)
         layout.addWidget(results, stretch=1)
@@ -650,6 +655,7 @@ class ResultsPanel(QWidget):
         if report is None:
             self.header_label.setText("No results yet: Evaluate, or open a report.")
             self.memorisation_label.setText("")
+            self.separation_label.setText("")
             self.notes_label.setText("")
             for chart in (self.accuracy_chart, self.fid_chart):
                 chart.set_values((), [], [])
@@ -670,6 +676,14 @@ class ResultsPanel(QWidget):
             "(near 0: copies training clips)"
             if memo
             else "Nearest training clip: not measured"
+        )
+        apart = report.get("separation")  # absent for one person and in older reports
+        self.separation_label.setText(
+            "Closest pair of persons (mean per-joint distance): generated median "
+            f"{apart['generated_median_m']:.3f} m, real {apart['real_median_m']:.3f} m; ratio "
+            f"{format_metric(apart['ratio'], 'number')} (near 0: persons on top of each other)"
+            if apart
+            else ""
         )
         self.notes_label.setText("\n".join(f"Note: {n}" for n in report.get("notes", [])))
         names = list(report["class_names"])
