@@ -396,14 +396,15 @@ class Trainer:
 
     def start_from(self, path: str | os.PathLike) -> dict | None:
         """Before the first iteration: G takes the weights of the model at ``path``
-        (`core.warm_start`: same kind, config and classes; the persons may differ), the
+        (`core.warm_start`: same kind, config and classes; the persons may differ, new
+        person rows are drawn with the run's seed), the
         weight average restarts from them, and, with in-training evaluation, they are
         scored as iteration 0 (the row is logged, returned, and may become best/)."""
         if self.iteration:
             raise ValueError("start_from: the run has already trained")
         start = initial_weights(
             path, self.kind, self.g_config.to_dict(), list(self.dataset.class_names),
-            self.generator.state_dict(),
+            self.generator.state_dict(), seed=self.config.seed,
         )  # fmt: skip
         self.generator.load_state_dict(start.state)
         if self.average is not None:

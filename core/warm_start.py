@@ -2,10 +2,14 @@
 
 The source must be the same model kind with the same config and classes; only the number
 of persons may differ. Person-indexed tables (the learned person encodings,
-``positions.*`` with persons as the first axis) keep the source's first rows, and rows for
-persons the source did not have get the mean of its rows: persons are permuted at every
-training iteration, so no row stands for a particular person and the mean is the neutral
-choice. Every other tensor must have the source's shape.
+``positions.*`` with persons as the first axis) keep the source's first rows. A person the
+source did not have gets a new row drawn around the source's rows: their mean plus, per
+channel, their standard deviation times a standard normal draw (seeded). Persons are
+permuted at every training iteration, so no row stands for a particular person; but the
+rows must differ, because the persons share one latent and their encoding is what sets
+them apart: with the plain mean, two added persons get the same row and move as one, and
+even one added person moved almost exactly with another (session 19, `docs/training.md`).
+Every other tensor must have the source's shape.
 """
 
 from __future__ import annotations
@@ -33,12 +37,20 @@ class InitialWeights:
     source_persons: int
 
 
-def person_rows(table: torch.Tensor, persons: int) -> torch.Tensor:
-    """``(P_src, ...)`` → ``(persons, ...)``: the first rows, then the mean of all rows."""
+def person_rows(table: torch.Tensor, persons: int, seed: int = 0) -> torch.Tensor:
+    """``(P_src, ...)`` → ``(persons, ...)``: the first rows; rows beyond the source's are
+    ``mean + std · ε`` over the source rows (per channel, ``ε ~ N(0, 1)`` from ``seed``)."""
     if persons <= table.shape[0]:
         return table[:persons].clone()
-    extra = table.mean(dim=0, keepdim=True).expand(persons - table.shape[0], *table.shape[1:])
-    return torch.cat([table, extra]).contiguous()
+    if table.shape[0] < 2:
+        raise ValueError(f"{table.shape[0]} source row(s): no spread to draw new rows from")
+    draws = torch.randn(
+        persons - table.shape[0], *table.shape[1:],
+        generator=torch.Generator().manual_seed(seed), dtype=torch.float64,
+    )  # fmt: skip
+    rows = table.double()
+    extra = rows.mean(dim=0) + rows.std(dim=0) * draws
+    return torch.cat([table, extra.to(table.dtype)]).contiguous()
 
 
 def initial_weights(
@@ -47,9 +59,11 @@ def initial_weights(
     config: dict,
     class_names: list[str],
     target: dict[str, torch.Tensor],
+    seed: int = 0,
 ) -> InitialWeights:
     """Read the model at ``path`` and fit its weights to a ``kind`` model of ``config``
-    (a config dict) whose state dict is ``target``; `CheckpointError` names what differs."""
+    (a config dict) whose state dict is ``target`` (new person rows drawn with ``seed``);
+    `CheckpointError` names what differs."""
     tensors, info = load_model_files(path)
     weights = model_file_path(path)
     source_kind = info.get("model", "actformer")
@@ -89,7 +103,10 @@ def initial_weights(
             and have.shape[1:] == want.shape[1:]
         )
         if person_table and source_persons != persons:
-            have = person_rows(have, persons)
+            try:
+                have = person_rows(have, persons, seed)
+            except ValueError as exc:
+                raise CheckpointError(f"{weights}: tensor {key!r}: {exc}") from None
         if have.shape != want.shape:
             raise CheckpointError(
                 f"{weights}: tensor {key!r} has shape {tuple(have.shape)}, the run's "

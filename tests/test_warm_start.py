@@ -34,14 +34,21 @@ def trained_model(folder, persons=2, classes=3):
     return folder / "model.safetensors"
 
 
-def test_person_rows_keep_the_first_rows_and_add_their_mean():
-    table = torch.arange(12.0).view(3, 4)
+def test_person_rows_keep_the_first_rows_and_draw_distinct_new_ones():
+    table = torch.tensor([[0.0, 1.0, 2.0], [4.0, 1.0, 0.0], [8.0, 1.0, 4.0]])
     assert torch.equal(person_rows(table, 2), table[:2])
-    grown = person_rows(table, 5)
-    assert grown.shape == (5, 4)
-    assert torch.equal(grown[:3], table)
-    mean = torch.tensor([4.0, 5.0, 6.0, 7.0])  # (0+4+8)/3, ...
-    assert torch.equal(grown[3], mean) and torch.equal(grown[4], mean)
+    grown = person_rows(table, 5, seed=4)
+    assert grown.shape == (5, 3) and torch.equal(grown[:3], table)
+    mean = torch.tensor([4.0, 1.0, 2.0])
+    std = torch.tensor([4.0, 0.0, 2.0])  # sample std (n − 1) of each column
+    eps = torch.randn(2, 3, generator=torch.Generator().manual_seed(4), dtype=torch.float64)
+    torch.testing.assert_close(grown[3:], (mean + std * eps).float())
+    assert not torch.equal(grown[3], grown[4])  # two added persons do not share a row
+    assert torch.equal(grown[3:, 1], torch.ones(2))  # no spread: the source's value
+    assert torch.equal(person_rows(table, 5, seed=4), grown)  # seeded
+    assert not torch.equal(person_rows(table, 5, seed=5), grown)
+    with pytest.raises(ValueError, match="1 source row"):
+        person_rows(table[:1], 3)
 
 
 @pytest.mark.parametrize("persons", [2, 3])
@@ -55,7 +62,7 @@ def test_the_generator_takes_the_source_weights(tmp_path, persons):
     for key, value in state.items():
         if key == "positions.person":
             rows = saved[key]
-            want = rows if persons == 2 else torch.cat([rows, rows.mean(0, keepdim=True)])
+            want = rows if persons == 2 else person_rows(rows, 3, seed=3)  # the run's seed
             assert torch.equal(value, want)
         else:
             assert torch.equal(value, saved[key]), key
