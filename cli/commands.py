@@ -450,6 +450,11 @@ def _validation_text(v: dict) -> str:
         f"validation accuracy {100 * v['val_accuracy']:.1f} %, FID_w {v['val_fid_w']:.3f}, "
         f"FID_m {v['val_fid_m']:.3f}"
         + (f", FID^a {v['val_fid_a']:.3f}" if "val_fid_a" in v else "")
+        + (
+            f", closest pair ×{v['val_closest_pair_ratio']:.2f} of real"
+            if "val_closest_pair_ratio" in v
+            else ""
+        )
         + f" ({v['eval_seconds']:.1f} s)"
     )
 

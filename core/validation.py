@@ -8,7 +8,9 @@ of latents, ``per_class`` per class from fixed seeds. `ValidationScorer.score` t
 generator on those latents and compares the features of its output with the validation
 statistics, so two scores of a run differ only because the weights did. With a
 single-person recogniser it also scores FID^a: per-person features max-pooled over persons,
-as `core.evaluation` does, the measure the 3–5-person models are judged by.
+as `core.evaluation` does, the measure the 3–5-person models are judged by. For several
+persons it also logs the closest-pair ratio of `core.person_separation` (generated over
+validation windows), which falls towards 0 when persons are drawn on top of each other.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import torch
 from core.data.cache import read_manifest, resolve_cache_spec
 from core.data.dataset import MotionDataset, load_dataset, synthetic_dataset
 from core.metrics import accuracy, fid_per_class, frechet_distance, max_pool_persons
+from core.person_separation import closest_pair_distances
 from core.prior import GaussianProcessPrior
 from core.recognition import (
     TrainedRecognizer,
@@ -30,6 +33,7 @@ from core.recognition import (
     default_recognizer_path,
     load_recognizer,
 )
+from core.representations import limbs_to_joints
 
 SYNTHETIC_VALIDATION_SEED = 2  # training uses data seed 0, the held-out split seed 1
 SYNTHETIC_VALIDATION_CLIPS = 32  # clips per action of the synthetic validation split
@@ -58,6 +62,9 @@ class ValidationScores:
     fid_w: float
     fid_m: float
     fid_a: float | None = None
+    # several persons: median closest-pair distance, generated over real (near 0: persons
+    # drawn on top of each other; `core.person_separation`)
+    closest_pair_ratio: float | None = None
 
     def to_dict(self) -> dict:
         row = {
@@ -68,6 +75,8 @@ class ValidationScores:
         }
         if self.fid_a is not None:
             row["val_fid_a"] = self.fid_a
+        if self.closest_pair_ratio is not None:
+            row["val_closest_pair_ratio"] = self.closest_pair_ratio
         return row
 
 
@@ -152,6 +161,12 @@ class ValidationScorer:
             )
         self.single_person = single_person
         self._real_windows = windows  # recognised at the first `score` (`real_statistics`)
+        # several persons in limbs: the real windows' median closest-pair distance (metres)
+        self._body = None
+        self.real_closest_pair = None
+        if validation.persons >= 2 and validation.representation == "limbs":
+            self._body = (validation.bone_lengths, validation.skeleton)
+            self.real_closest_pair = float(np.median(self._closest_pairs(windows)))
 
     @cached_property
     def real_statistics(self) -> tuple[torch.Tensor, torch.Tensor | None]:
@@ -167,6 +182,10 @@ class ValidationScorer:
                 aggregated = max_pool_persons(per_person)
         del self._real_windows  # kept only until they are recognised
         return features, aggregated
+
+    def _closest_pairs(self, limbs: torch.Tensor) -> np.ndarray:
+        lengths, skeleton = self._body
+        return closest_pair_distances(limbs_to_joints(limbs.float(), lengths, skeleton).numpy())
 
     @torch.no_grad()
     def score(self, generator: torch.nn.Module, iteration: int) -> ValidationScores:
@@ -196,12 +215,16 @@ class ValidationScorer:
                 self.single_person.per_person_features(generated, self.batch_size)
             )
             fid_a = frechet_distance(aggregated, real_aggregated, warn_singular=False)
+        ratio = None
+        if self._body is not None and self.real_closest_pair > 0:
+            ratio = float(np.median(self._closest_pairs(generated))) / self.real_closest_pair
         return ValidationScores(
             iteration=int(iteration),
             accuracy=accuracy(logits.argmax(1), self.labels),
             fid_w=frechet_distance(features, real_features, warn_singular=False),
             fid_m=fid_m,
             fid_a=fid_a,
+            closest_pair_ratio=ratio,
         )
 
 

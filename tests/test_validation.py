@@ -97,6 +97,17 @@ class SwappedPersons(nn.Module):
         return self.inner(z, labels).flip(1)
 
 
+class DuplicatedPerson(nn.Module):
+    def __init__(self, inner: nn.Module) -> None:
+        super().__init__()
+        self.inner = inner
+
+    def forward(self, z: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        out = self.inner(z, labels).clone()
+        out[:, 1] = out[:, 0]
+        return out
+
+
 def test_several_persons_are_also_scored_by_fid_a(two_person_scorer, scorer_and_data):
     scorer, other = two_person_scorer
     real = WindowsGenerator(other)
@@ -104,6 +115,11 @@ def test_several_persons_are_also_scored_by_fid_a(two_person_scorer, scorer_and_
     bad = scorer.score(WindowsGenerator(other, noise=True), iteration=3)
     assert good.fid_a is not None and good.fid_a < bad.fid_a / 5
     assert good.to_dict()["val_fid_a"] == good.fid_a
+    # real partners from another split stand about as far apart as the validation ones;
+    # a generator that draws the second person on the first has them at 0
+    assert 0.5 < good.closest_pair_ratio < 2
+    assert good.to_dict()["val_closest_pair_ratio"] == good.closest_pair_ratio
+    assert scorer.score(DuplicatedPerson(real), iteration=3).closest_pair_ratio < 1e-6
     # max-pooled over persons: swapping them leaves FID^a as it was; the 2P recogniser,
     # which sees who is who, does change its features
     swapped = scorer.score(SwappedPersons(real), iteration=3)
@@ -111,7 +127,8 @@ def test_several_persons_are_also_scored_by_fid_a(two_person_scorer, scorer_and_
     assert swapped.fid_w != good.fid_w
     one_person, _, one_person_other = scorer_and_data
     assert one_person.single_person is None
-    assert "val_fid_a" not in one_person.score(WindowsGenerator(one_person_other), 0).to_dict()
+    one_row = one_person.score(WindowsGenerator(one_person_other), 0).to_dict()
+    assert "val_fid_a" not in one_row and "val_closest_pair_ratio" not in one_row
 
 
 def test_fid_a_needs_a_one_person_recogniser_of_the_skeleton(two_person_scorer):
