@@ -33,10 +33,14 @@ def smooth(values: list[float], window: int) -> list[float]:
 def plot_runs(runs: dict[str, list[dict]], out: str | os.PathLike, window: int = 10) -> None:
     """Losses and D(real) / D(fake), one line per run and quantity; with a third and fourth
     panel (validation Accuracy and FID_w, the raw weights dashed where they were scored too,
-    FID^a dotted for several persons) when a run logged validation scores."""
+    FID^a dotted for several persons) when a run logged validation scores, and a fifth (the
+    closest pair of persons, generated over real) when a several-person run logged it."""
     steps = {name: [r for r in rows if "d_loss" in r] for name, rows in runs.items()}
     scored = {name: [r for r in rows if "val_fid_w" in r] for name, rows in runs.items()}
-    panels = 4 if any(scored.values()) else 2
+    apart = {
+        name: [r for r in rows if "val_closest_pair_ratio" in r] for name, rows in runs.items()
+    }
+    panels = (4 + any(apart.values())) if any(scored.values()) else 2
     fig, axes = plt.subplots(1, panels, figsize=(5.5 * panels, 4), dpi=110)
     losses, scores = axes[0], axes[1]
     for name, rows in steps.items():
@@ -47,7 +51,7 @@ def plot_runs(runs: dict[str, list[dict]], out: str | os.PathLike, window: int =
             scores.plot(it, smooth([r[key] for r in rows], window), style, label=f"{name} {key}")
     losses.set(title="losses", xlabel="iteration")
     scores.set(title="discriminator scores", xlabel="iteration")
-    if panels == 4:
+    if panels >= 4:
         accuracy, fid = axes[2], axes[3]
         for name, rows in scored.items():
             it = [r["iteration"] for r in rows]
@@ -66,6 +70,16 @@ def plot_runs(runs: dict[str, list[dict]], out: str | os.PathLike, window: int =
                          label=f"{name} FID^a")  # fmt: skip
         accuracy.set(title="validation Accuracy (%)", xlabel="iteration", ylim=(0, 100))
         fid.set(title="validation FID", xlabel="iteration", yscale="log")
+    if panels == 5:
+        pairs = axes[4]
+        for name, rows in apart.items():
+            if rows:
+                pairs.plot([r["iteration"] for r in rows],
+                           [r["val_closest_pair_ratio"] for r in rows], "o-", ms=3,
+                           label=f"{name} closest pair")  # fmt: skip
+        pairs.axhline(1.0, color="grey", lw=0.8)  # as far apart as real persons
+        pairs.set(title="closest pair of persons, generated / real", xlabel="iteration",
+                  ylim=(0, None))  # fmt: skip
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
