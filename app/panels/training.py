@@ -85,6 +85,9 @@ _CURVES = {  # key: (plot, label, colour, dashed)
     "raw_val_fid_w": ("fid", "raw weights", "#D55E00", True),
     "val_fid_a": ("fid", "FID^a, sampling weights", "#009E73", False),  # several persons
     "raw_val_fid_a": ("fid", "FID^a, raw weights", "#CC79A7", True),
+    # several persons: median closest pair, generated / real (core.person_separation)
+    "val_closest_pair_ratio": ("pairs", "sampling weights", "#0072B2", False),
+    "raw_val_closest_pair_ratio": ("pairs", "raw weights", "#D55E00", True),
 }
 LOGGED_KEYS = tuple(k for k in _CURVES if k != "rate")  # from metrics.jsonl; the rate is ours
 DEFAULT_EMA_DECAY = 0.0  # off until it is shown to help (docs/training.md)
@@ -230,6 +233,7 @@ class TrainingPanel(QWidget):
         self.plots = self._build_plots()
         for plot in self.plots.values():
             layout.addWidget(plot)
+        self._update_switches()  # shows the closest-pair plot for several persons only
         layout.addStretch(1)
 
         self._plot_timer = QTimer(self, singleShot=True, interval=PLOT_INTERVAL_MS)
@@ -409,6 +413,7 @@ class TrainingPanel(QWidget):
             ("rate", "iterations/s"),
             ("accuracy", "validation Accuracy (%)"),
             ("fid", "validation FID_w"),
+            ("pairs", "closest pair of persons, generated / real"),  # several persons only
         ):
             plot = pg.PlotWidget(self, background="w", title=title)
             plot.setFixedHeight(150)
@@ -419,6 +424,8 @@ class TrainingPanel(QWidget):
                 plot.addLegend(offset=(-5, 5))
             if name == "fid":
                 plot.setLogMode(y=True)
+            if name == "pairs":  # 1: as far apart as real persons; near 0: one drawn twice
+                plot.addItem(pg.InfiniteLine(1.0, angle=0, pen=pg.mkPen("#909090")))
             plots[name] = plot
         self.curves: dict[str, pg.PlotDataItem] = {}
         for key, (plot, label, colour, dashed) in _CURVES.items():
@@ -502,6 +509,8 @@ class TrainingPanel(QWidget):
             return
         idle = self.controller.status == TrainingStatus.IDLE
         single = (self.persons_box.currentData() or 1) == 1
+        if hasattr(self, "plots"):  # one person: no pair to plot
+            self.plots["pairs"].setVisible(not single)
         pe = self.switch_widgets["positional_encoding"]
         item = pe.model().item(pe.findData("independent"))
         item.setEnabled(not single)
@@ -700,6 +709,8 @@ class TrainingPanel(QWidget):
                 continue
             xs, ys = self.series[key]
             xs.append(float(iteration))
+            if key.endswith("closest_pair_ratio"):  # a run of several persons
+                self.plots["pairs"].setVisible(True)
             scale = 100.0 if key.endswith("accuracy") else 1.0
             ys.append(scale * float(values[key]))
         if rate is not None:
