@@ -55,7 +55,7 @@ from core.metrics import (
     multimodality,
     per_class_accuracy,
 )
-from core.person_separation import closest_pair_distances, separation_summary
+from core.person_separation import limb_closest_pair_distances, separation_summary
 from core.recognition import TrainedRecognizer, clip_windows, dataset_hash
 from core.representations import limbs_to_joints
 
@@ -375,12 +375,10 @@ def evaluate(
 def separation_check(real: MotionDataset, generated: torch.Tensor, samples: torch.Tensor) -> dict:
     """Closest-pair distances of generated and real ``(n, P, T, V, 3)`` limb windows, in
     joints with ``real``'s mean bone lengths (`core.person_separation.separation_summary`)."""
-
-    def distances(limbs: torch.Tensor) -> np.ndarray:
-        joints = limbs_to_joints(limbs.float(), real.bone_lengths, real.skeleton)
-        return closest_pair_distances(joints.numpy())
-
-    return separation_summary(distances(generated), distances(samples))
+    body = (real.bone_lengths, real.skeleton)
+    return separation_summary(
+        limb_closest_pair_distances(generated, *body), limb_closest_pair_distances(samples, *body)
+    )
 
 
 def _first_per_class(labels: np.ndarray, count: int) -> np.ndarray:

@@ -5,10 +5,11 @@ recogniser still tells a fight from a gathering, and FID^a max-pools per-person 
 so a duplicated person leaves it unchanged. This check measures it directly. For a clip
 ``(P, T, J, 3)`` the distance of persons ``a`` and ``b`` at frame ``t`` is their mean
 per-joint position distance (metres); the clip's *closest-pair distance* is, over frames,
-the mean of the smallest such distance among all pairs. `separation_summary` compares
-generated clips with real ones: median and 5th percentile of each and ``ratio`` = median
-generated / median real. A generator that duplicates a person has a ratio near 0; one whose
-persons keep real distances has a ratio near 1.
+the mean of the smallest such distance among all pairs (`limb_closest_pair_distances`
+takes the network's limb windows and turns them into joints first). `separation_summary`
+compares generated clips with real ones: median and 5th percentile of each and ``ratio`` =
+median generated / median real. A generator that duplicates a person has a ratio near 0;
+one whose persons keep real distances has a ratio near 1.
 """
 
 from __future__ import annotations
@@ -16,6 +17,10 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import torch
+
+from core.representations import limbs_to_joints
+from core.skeleton import Skeleton
 
 
 class SeparationError(ValueError):
@@ -35,6 +40,14 @@ def closest_pair_distances(joints: np.ndarray) -> np.ndarray:
         for a, b in itertools.combinations(range(persons), 2)
     ]
     return np.stack(pairs).min(axis=0).mean(axis=-1)
+
+
+def limb_closest_pair_distances(
+    limbs: torch.Tensor, bone_lengths: torch.Tensor, skeleton: Skeleton
+) -> np.ndarray:
+    """`closest_pair_distances` of ``(n, P, T, V, 3)`` limb windows, turned into joints
+    with ``bone_lengths``."""
+    return closest_pair_distances(limbs_to_joints(limbs.float(), bone_lengths, skeleton).numpy())
 
 
 def separation_summary(generated: np.ndarray, real: np.ndarray) -> dict:

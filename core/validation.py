@@ -24,7 +24,7 @@ import torch
 from core.data.cache import read_manifest, resolve_cache_spec
 from core.data.dataset import MotionDataset, load_dataset, synthetic_dataset
 from core.metrics import accuracy, fid_per_class, frechet_distance, max_pool_persons
-from core.person_separation import closest_pair_distances
+from core.person_separation import limb_closest_pair_distances
 from core.prior import GaussianProcessPrior
 from core.recognition import (
     TrainedRecognizer,
@@ -33,7 +33,6 @@ from core.recognition import (
     default_recognizer_path,
     load_recognizer,
 )
-from core.representations import limbs_to_joints
 
 SYNTHETIC_VALIDATION_SEED = 2  # training uses data seed 0, the held-out split seed 1
 SYNTHETIC_VALIDATION_CLIPS = 32  # clips per action of the synthetic validation split
@@ -166,7 +165,9 @@ class ValidationScorer:
         self.real_closest_pair = None
         if validation.persons >= 2 and validation.representation == "limbs":
             self._body = (validation.bone_lengths, validation.skeleton)
-            self.real_closest_pair = float(np.median(self._closest_pairs(windows)))
+            self.real_closest_pair = float(
+                np.median(limb_closest_pair_distances(windows, *self._body))
+            )
 
     @cached_property
     def real_statistics(self) -> tuple[torch.Tensor, torch.Tensor | None]:
@@ -182,10 +183,6 @@ class ValidationScorer:
                 aggregated = max_pool_persons(per_person)
         del self._real_windows  # kept only until they are recognised
         return features, aggregated
-
-    def _closest_pairs(self, limbs: torch.Tensor) -> np.ndarray:
-        lengths, skeleton = self._body
-        return closest_pair_distances(limbs_to_joints(limbs.float(), lengths, skeleton).numpy())
 
     @torch.no_grad()
     def score(self, generator: torch.nn.Module, iteration: int) -> ValidationScores:
@@ -217,7 +214,8 @@ class ValidationScorer:
             fid_a = frechet_distance(aggregated, real_aggregated, warn_singular=False)
         ratio = None
         if self._body is not None and self.real_closest_pair > 0:
-            ratio = float(np.median(self._closest_pairs(generated))) / self.real_closest_pair
+            generated_median = np.median(limb_closest_pair_distances(generated, *self._body))
+            ratio = float(generated_median) / self.real_closest_pair
         return ValidationScores(
             iteration=int(iteration),
             accuracy=accuracy(logits.argmax(1), self.labels),

@@ -34,7 +34,6 @@ class InitialWeights:
     state: dict[str, torch.Tensor]
     source: str  # the weights file
     sha256: str
-    source_persons: int
 
 
 def person_rows(table: torch.Tensor, persons: int, seed: int = 0) -> torch.Tensor:
@@ -113,4 +112,4 @@ def initial_weights(
                 f"generator needs {tuple(want.shape)}"
             )
         state[key] = have.to(want.dtype)
-    return InitialWeights(state, str(weights), file_sha256(weights), source_persons)
+    return InitialWeights(state, str(weights), file_sha256(weights))

@@ -2,6 +2,7 @@
 
 import json
 
+import pytest
 from PIL import Image
 
 from viewers.training_plot import plot_runs, read_metrics
@@ -28,42 +29,39 @@ def test_validation_scores_add_two_panels(tmp_path):
         assert b.width > 1.8 * a.width and a.height == b.height
 
 
-def test_a_several_person_run_draws_fid_a_beside_fid_w(tmp_path, monkeypatch):
+@pytest.fixture
+def drawn(monkeypatch) -> dict:
+    """The y values of every line plotted from now on, by label."""
     from matplotlib.axes import Axes
 
+    lines = {}
+    plot = Axes.plot
+
+    def recording(ax, *args, label=None, **kwargs):
+        lines[label] = list(args[1]) if len(args) > 1 else None
+        return plot(ax, *args, label=label, **kwargs)
+
+    monkeypatch.setattr(Axes, "plot", recording)
+    return lines
+
+
+def test_a_several_person_run_draws_fid_a_beside_fid_w(tmp_path, drawn):
     scored = _log(tmp_path / "b", True)
     for row in scored:
         if "val_fid_w" in row:
             row["val_fid_a"] = 2 * row["val_fid_w"]
-    drawn = {}
-    plot = Axes.plot
-
-    def recording(ax, *args, label=None, **kwargs):
-        drawn[label] = list(args[1]) if len(args) > 1 else None
-        return plot(ax, *args, label=label, **kwargs)
-
-    monkeypatch.setattr(Axes, "plot", recording)
     plot_runs({"b": scored}, tmp_path / "scored.png", window=2)
     assert drawn["b FID^a"] == [18.0, 6.0]
     assert drawn["b"] == [9.0, 3.0]  # FID_w, drawn after Accuracy under the same label
 
 
-def test_a_several_person_run_draws_its_closest_pair_ratio_in_a_fifth_panel(tmp_path, monkeypatch):
-    from matplotlib.axes import Axes
-
+def test_a_several_person_run_draws_its_closest_pair_ratio_in_a_fifth_panel(tmp_path, drawn):
     scored = _log(tmp_path / "b", True)
     for row in scored:
         if "val_fid_w" in row:
             row["val_closest_pair_ratio"] = row["val_accuracy"] / 2
     plot_runs({"b": _log(tmp_path / "c", True)}, tmp_path / "four.png", window=2)
-    drawn = {}
-    plot = Axes.plot
-
-    def recording(ax, *args, label=None, **kwargs):
-        drawn[label] = list(args[1]) if len(args) > 1 else None
-        return plot(ax, *args, label=label, **kwargs)
-
-    monkeypatch.setattr(Axes, "plot", recording)
+    drawn.clear()  # only the five-panel figure's lines
     plot_runs({"b": scored}, tmp_path / "five.png", window=2)
     assert drawn["b closest pair"] == [0.2, 0.35]
     with Image.open(tmp_path / "four.png") as a, Image.open(tmp_path / "five.png") as b:

@@ -233,7 +233,7 @@ class TrainingPanel(QWidget):
         self.plots = self._build_plots()
         for plot in self.plots.values():
             layout.addWidget(plot)
-        self._update_switches()  # shows the closest-pair plot for several persons only
+        self._show_pair_plot()
         layout.addStretch(1)
 
         self._plot_timer = QTimer(self, singleShot=True, interval=PLOT_INTERVAL_MS)
@@ -509,8 +509,7 @@ class TrainingPanel(QWidget):
             return
         idle = self.controller.status == TrainingStatus.IDLE
         single = (self.persons_box.currentData() or 1) == 1
-        if hasattr(self, "plots"):  # one person: no pair to plot
-            self.plots["pairs"].setVisible(not single)
+        self._show_pair_plot()
         pe = self.switch_widgets["positional_encoding"]
         item = pe.model().item(pe.findData("independent"))
         item.setEnabled(not single)
@@ -521,11 +520,19 @@ class TrainingPanel(QWidget):
             widget.setEnabled(idle and not why)
             widget.setToolTip(switch.paper + (f" — off here: {why}" if why else ""))
         self.model_box.setEnabled(idle)
-        self.warmup_spin.setEnabled(idle and self.model_box.currentData() in GAN_KINDS)
+        self.warmup_spin.setEnabled(idle and self._has_discriminator())
+
+    def _has_discriminator(self) -> bool:
+        return self.model_box.currentData() in GAN_KINDS
 
     def _warmup_applies(self) -> bool:
         """A discriminator warm-up is asked for and the model kind has a discriminator."""
-        return bool(self.warmup_spin.value()) and self.model_box.currentData() in GAN_KINDS
+        return bool(self.warmup_spin.value()) and self._has_discriminator()
+
+    def _show_pair_plot(self) -> None:
+        """The closest-pair plot for several persons only (one person: no pair)."""
+        if hasattr(self, "plots"):
+            self.plots["pairs"].setVisible((self.persons_box.currentData() or 1) > 1)
 
     def start(self, resume: bool = False) -> bool:
         """Start a new run (or resume the folder's); errors are reported. Returns whether
@@ -540,6 +547,7 @@ class TrainingPanel(QWidget):
             return False
         self.settings.training_folder = str(request.out_dir)
         _quietly_set(self.persons_box, self.persons_box.findData(request.persons))
+        self._show_pair_plot()
         self.clear_plots()
         self.total = request.iterations
         return True
@@ -709,8 +717,6 @@ class TrainingPanel(QWidget):
                 continue
             xs, ys = self.series[key]
             xs.append(float(iteration))
-            if key.endswith("closest_pair_ratio"):  # a run of several persons
-                self.plots["pairs"].setVisible(True)
             scale = 100.0 if key.endswith("accuracy") else 1.0
             ys.append(scale * float(values[key]))
         if rate is not None:
