@@ -74,22 +74,38 @@ class ExperimentConfigError(ValueError):
 
 @dataclass(frozen=True)
 class Metric:
-    """One column of our results: ``key`` in the table JSON, read from an evaluation
-    report's ``generated`` / ``real`` section by ``read``."""
+    """One column of our results: ``key`` in the table JSON, read by ``read(report, side)``
+    from an evaluation report for ``side`` "generated" or "real". An ``optional`` column is
+    shown only when some finished report has it."""
 
     key: str
     label: str
     digits: int
-    read: Callable[[dict], float | None]
+    read: Callable[[dict, str], float | None]
+    optional: bool = False
+
+
+def _score(read: Callable[[dict], float | None]) -> Callable[[dict, str], float | None]:
+    """A recogniser score, read from the report's ``generated`` / ``real`` section."""
+    return lambda report, side: read(report[side])
+
+
+def _median_distance(block: str) -> Callable[[dict, str], float | None]:
+    """The median distance in metres of a report's distance block (``memorisation``: to the
+    nearest training clip; ``separation``: between the closest two persons) for one side;
+    None in reports from before the block was written."""
+    return lambda report, side: (report.get(block) or {}).get(f"{side}_median_m")
 
 
 METRICS = (
-    Metric("accuracy", "Accuracy (%) ↑", 2, lambda m: 100.0 * m["accuracy"]),
-    Metric("fid_w", "FID_w ↓", 3, lambda m: m["fid_w"]),
-    Metric("fid_m", "FID_m ↓", 3, lambda m: m["fid_m"]),
-    Metric("fid_a", "FID^a ↓", 3, lambda m: m.get("fid_a")),
-    Metric("diversity", "Diversity →", 3, lambda m: m["diversity"]["mean"]),
-    Metric("multimodality", "Multimodality →", 3, lambda m: m["multimodality"]["mean"]),
+    Metric("accuracy", "Accuracy (%) ↑", 2, _score(lambda m: 100.0 * m["accuracy"])),
+    Metric("fid_w", "FID_w ↓", 3, _score(lambda m: m["fid_w"])),
+    Metric("fid_m", "FID_m ↓", 3, _score(lambda m: m["fid_m"])),
+    Metric("fid_a", "FID^a ↓", 3, _score(lambda m: m.get("fid_a")), optional=True),
+    Metric("diversity", "Diversity →", 3, _score(lambda m: m["diversity"]["mean"])),
+    Metric("multimodality", "Multimodality →", 3, _score(lambda m: m["multimodality"]["mean"])),
+    Metric("nearest_clip", "Nearest clip (m) →", 3, _median_distance("memorisation"), True),
+    Metric("closest_pair", "Closest pair (m) →", 3, _median_distance("separation"), True),
 )
 
 
@@ -710,7 +726,7 @@ def summarise(values: list[float]) -> dict:
 
 
 def _metric_values(reports: list[dict], section: str, metric: Metric) -> list[float]:
-    values = [metric.read(report[section]) for report in reports]
+    values = [metric.read(report, section) for report in reports]
     return [float(v) for v in values if v is not None]
 
 
@@ -724,8 +740,8 @@ def aggregate(
     the real reference row (over every finished report)."""
     costs = costs or {}
     every = [r for row in config.rows for _, r in sorted(evaluations.get(row.name, {}).items())]
-    metrics = [m for m in METRICS if m.key != "fid_a" or any(
-        r["generated"].get("fid_a") is not None for r in every)]  # fmt: skip
+    metrics = [m for m in METRICS if not m.optional or any(
+        m.read(r, "generated") is not None for r in every)]  # fmt: skip
     rows = []
     for row in config.rows:
         done = evaluations.get(row.name, {})

@@ -272,6 +272,28 @@ def test_markdown_of_finished_evaluations(tmp_path):
     )
 
 
+def test_distance_columns_show_generated_and_real_medians_where_reports_have_them(tmp_path):
+    config = load_table(write_table(tmp_path))
+    reports = [fake_report(0.5, 9.0), fake_report(0.6, 9.5)]
+    for report, near in zip(reports, [0.19, 0.25], strict=True):
+        report["memorisation"] = {"generated_median_m": near, "real_median_m": 0.064}
+    reports[1]["separation"] = {"generated_median_m": 0.70, "real_median_m": 0.83}
+    table = aggregate(config, {"small": {0: reports[0], 1: reports[1]}})
+    small = table["rows"][0]["metrics"]
+    assert small["nearest_clip"]["mean"] == pytest.approx(np.mean([0.19, 0.25]))
+    assert small["nearest_clip"]["std"] == pytest.approx(np.std([0.19, 0.25], ddof=1))
+    assert small["closest_pair"]["values"] == [0.70]  # the older report has no pair block
+    assert table["real"]["closest_pair"]["mean"] == 0.83
+    lines = table_markdown(table).splitlines()
+    header = next(line for line in lines if line.startswith("| row"))
+    assert "Multimodality → | Nearest clip (m) → | Closest pair (m) → |" in header
+    row = next(line for line in lines if line.startswith("| Small model"))
+    assert "| 0.220 ± 0.042 | 0.700 (n = 1) |" in row
+    # reports without either block (as before the checks existed): no such columns
+    plain = aggregate(config, {"small": {0: fake_report(0.5, 9.0)}})
+    assert {m["key"] for m in plain["metrics"]}.isdisjoint({"nearest_clip", "closest_pair"})
+
+
 def test_table_command_writes_markdown_json_and_figure(tmp_path):
     from cli.experiment import write_table as write_outputs
 

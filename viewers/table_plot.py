@@ -11,7 +11,8 @@ from core.atomic import atomic_path
 
 
 def plot_table(table: dict, out: str | os.PathLike) -> None:
-    """Write the figure as PNG. Rows without a finished seed get no bar ("not measured")."""
+    """Write the figure as PNG. Rows without a finished seed get no bar ("not measured"), nor
+    rows whose reports lack the score ("not in its reports")."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg  # Agg only, no pyplot state
     from matplotlib.figure import Figure
 
@@ -31,9 +32,10 @@ def plot_table(table: dict, out: str | os.PathLike) -> None:
         spreads = [row["metrics"][key]["std"] or 0.0 for row in rows]
         heights = [0.0 if m is None else m for m in means]
         ax.bar(positions, heights, yerr=spreads, capsize=3, color="tab:blue", alpha=0.8)
-        for x, mean in zip(positions, means, strict=True):
-            if mean is None:
-                ax.text(x, 0, "not measured", rotation=90, ha="center", va="bottom", fontsize=7)
+        for x, mean, row in zip(positions, means, rows, strict=True):
+            if mean is None:  # no finished seed, or reports from before this score existed
+                text = "not in its reports" if row["seeds"] else "not measured"
+                ax.text(x, 0, text, rotation=90, ha="center", va="bottom", fontsize=7)
         real = table["real"][key]["mean"]
         if real is not None:
             ax.axhline(real, color="tab:green", linestyle="--", linewidth=1, label="real")
