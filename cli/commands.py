@@ -7,8 +7,11 @@ nothing partial (files are written atomically).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -459,6 +462,30 @@ def _validation_text(v: dict) -> str:
     )
 
 
+@contextlib.contextmanager
+def _stop_on_signals(trainer, distributed: bool):
+    """While training, SIGINT and SIGTERM ask ``trainer`` to stop after its current
+    iteration (`Trainer.steps` then saves a resumable state); a second signal acts as
+    usual. Yields the list that receives the signal's number. Off under torchrun, where
+    the ranks must stop at the same iteration."""
+    caught: list[int] = []
+    if distributed or threading.current_thread() is not threading.main_thread():
+        yield caught
+        return
+
+    def stop(signum, _frame):
+        caught.append(signum)
+        signal.signal(signum, previous[signum])
+        trainer.request_stop()
+
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield caught
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     import torch
     import torch.distributed as dist
@@ -608,18 +635,24 @@ def cmd_train(args: argparse.Namespace) -> int:
         bar = tqdm(total=config.iterations, initial=trainer.iteration, disable=not show,
                    unit="it", dynamic_ncols=True)  # fmt: skip
         last = trainer.iteration
-        for event in trainer.steps():
-            bar.update(event.iteration - last)
-            last = event.iteration
-            if event.terms is not None:
-                bar.set_postfix({k: f"{v:.3f}" for k, v in event.terms.items()})
-            else:
-                bar.set_postfix(d=f"{event.d_loss:.3f}", g=f"{event.g_loss:.3f}",
-                                real=f"{event.d_real:.2f}", fake=f"{event.d_fake:.2f}")  # fmt: skip
-            if event.validation is not None and show:
-                bar.write(f"iteration {event.iteration}: {_validation_text(event.validation)}")
+        with _stop_on_signals(trainer, distributed) as caught:
+            for event in trainer.steps():
+                bar.update(event.iteration - last)
+                last = event.iteration
+                if event.terms is not None:
+                    bar.set_postfix({k: f"{v:.3f}" for k, v in event.terms.items()})
+                else:
+                    bar.set_postfix(d=f"{event.d_loss:.3f}", g=f"{event.g_loss:.3f}",
+                                    real=f"{event.d_real:.2f}", fake=f"{event.d_fake:.2f}")  # fmt: skip
+                if event.validation is not None and show:
+                    bar.write(f"iteration {event.iteration}: {_validation_text(event.validation)}")
         bar.update(trainer.iteration - last)
         bar.close()
+        if caught:
+            name = signal.Signals(caught[0]).name
+            print(f"stopped by {name} at iteration {trainer.iteration}: the training state is "
+                  f"saved in {out}; --resume continues", file=sys.stderr)  # fmt: skip
+            return 128 + caught[0]
         if show:
             print(f"trained to iteration {trainer.iteration}; model in {out / 'model.safetensors'}")
     finally:

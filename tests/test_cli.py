@@ -168,6 +168,44 @@ def test_train_resume_keeps_the_runs_discriminator_norm_and_refuses_another(tmp_
     assert "discriminator config differs" in other.stderr and "per-joint" in other.stderr
 
 
+def test_sigterm_stops_training_with_a_state_that_resumes_bit_exactly(tmp_path):
+    import signal
+    import time
+
+    from core.checkpoint import load_tensors
+
+    common = ("train", "--data", "synthetic", "--persons", 1, "--batch-size", 2,
+              "--checkpoint-every", 1000, "--log-every", 1, "--eval-every", 0, "--threads", 1,
+              "--kernels", "reference")  # fmt: skip
+    stopped = tmp_path / "stopped"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    argv = [*common, "--iterations", 100000, "--out", stopped]
+    child = subprocess.Popen([sys.executable, str(ROOT / "main.py"), *map(str, argv)],
+                             stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
+    log = stopped / "metrics.jsonl"
+    deadline = time.monotonic() + 240
+    while (not log.exists() or len(log.read_text().splitlines()) < 3) and child.poll() is None:
+        assert time.monotonic() < deadline, "training logged nothing"
+        time.sleep(0.2)
+    child.send_signal(signal.SIGTERM)
+    _, stderr = child.communicate(timeout=240)
+    assert child.returncode == 128 + signal.SIGTERM, stderr
+    iteration = load_tensors(stopped / "training_state.safetensors")[1]["iteration"]
+    assert iteration >= 3 and f"stopped by SIGTERM at iteration {iteration}" in stderr
+    assert json.loads((stopped / "model.json").read_text())["iteration"] == iteration
+    goal = iteration + 2
+    resumed = run_main(*common, "--iterations", goal, "--out", stopped, "--resume")
+    straight = run_main(*common, "--iterations", goal, "--out", tmp_path / "straight")
+    assert resumed.returncode == 0 and straight.returncode == 0, resumed.stderr + straight.stderr
+    a = load_tensors(stopped / "model.safetensors")[0]
+    b = load_tensors(tmp_path / "straight" / "model.safetensors")[0]
+    assert a.keys() == b.keys() and all(torch_equal(a[k], b[k]) for k in a)
+
+
+def torch_equal(x, y) -> bool:
+    return x.dtype == y.dtype and bool((x == y).all())
+
+
 def test_the_command_lines_choices_mirror_the_trainers():
     """cli.commands copies a few core constants so that parsing needs no torch import."""
     from cli import commands
