@@ -61,6 +61,10 @@ from core.warm_start import initial_weights
 LossKind = Literal["hinge", "wgan-gp"]
 BEST = "best"  # the run folder's sub-folder for the best-scoring sampling weights
 KEEP_BEST = ("fid_w", "accuracy", "fid_a")  # fid_a: several persons only
+# keep-best passes over weights whose closest two persons are this much closer than the
+# validation split's (median ratio; near 0: one person drawn twice, which recogniser scores
+# do not see) while any score has kept them apart
+MIN_CLOSEST_PAIR_RATIO = 0.5
 
 
 # What `Trainer.resume` reads besides the training state: ``best/best.json`` and the
@@ -668,12 +672,14 @@ class Trainer:
         return row
 
     def _rank(self, scores: dict) -> tuple[float, ...]:
-        """Higher is better, by ``keep_best`` (accuracy: ties broken by the lower FID_w)."""
+        """Higher is better, by ``keep_best`` (accuracy: ties broken by the lower FID_w),
+        after the persons being apart (`MIN_CLOSEST_PAIR_RATIO`; one person always is)."""
+        apart = float(scores.get("val_closest_pair_ratio", 1.0) >= MIN_CLOSEST_PAIR_RATIO)
         if self.config.keep_best == "accuracy":
-            return (scores["val_accuracy"], -scores["val_fid_w"])
+            return (apart, scores["val_accuracy"], -scores["val_fid_w"])
         if self.config.keep_best == "fid_a":
-            return (-scores["val_fid_a"],)
-        return (-scores["val_fid_w"],)
+            return (apart, -scores["val_fid_a"])
+        return (apart, -scores["val_fid_w"])
 
     def _save_best(
         self, row: dict, scores: ValidationScores, weights: torch.nn.Module, which: str

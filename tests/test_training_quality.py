@@ -134,6 +134,32 @@ def test_the_raw_weights_are_kept_when_they_score_better(tmp_path, synthetic_run
         assert torch.equal(weights[key], value), key
 
 
+def test_weights_that_draw_a_person_twice_are_not_kept_while_others_keep_them_apart(
+    tmp_path, synthetic_run_data
+):
+    training, validation = synthetic_run_data
+    trainer = make_trainer(tmp_path, iterations=2, dataset=training, validation=validation,
+                           eval_every=2, eval_per_class=2, keep_best="fid_w")  # fmt: skip
+    for _ in trainer.steps():
+        pass
+    trainer.best = None
+
+    def kept_after(fid_w: float, ratio: float, iteration: int) -> int:
+        trainer.iteration = iteration
+        trainer.scorer.score = lambda g, i: ValidationScores(i, 0.5, fid_w, 9.0, None, ratio)
+        trainer.validate()
+        return json.loads((tmp_path / BEST / "best.json").read_text())["iteration"]
+
+    assert kept_after(8.0, 0.1, 10) == 10  # nothing better yet: kept, though collapsed
+    assert kept_after(9.0, 0.9, 20) == 20  # apart beats together, whatever the FID
+    assert kept_after(1.0, 0.3, 30) == 20  # a far lower FID with a duplicate: not kept
+    assert kept_after(7.0, 0.5, 40) == 40  # at the bound: apart, and a lower FID
+    resumed = make_trainer(tmp_path, iterations=2, dataset=training, validation=validation,
+                           eval_every=2, eval_per_class=2, keep_best="fid_w")  # fmt: skip
+    resumed.resume()
+    assert resumed._rank(resumed.best) == (1.0, -7.0)
+
+
 def test_scoring_does_not_change_the_training(tmp_path, synthetic_run_data):
     training, validation = synthetic_run_data
     scored = make_trainer(tmp_path / "a", iterations=3, dataset=training, validation=validation,
