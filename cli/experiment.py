@@ -346,7 +346,8 @@ class TableRunner:
         return self.report
 
     def stop(self) -> None:
-        """Terminate the running subprocesses (their last checkpoints stay) and start none."""
+        """Terminate the running subprocesses (a training one saves its state first) and start
+        none."""
         with self._guard:
             self._stopping = True
             children = list(self._children)
@@ -466,7 +467,8 @@ def _line_start(log: Path) -> str:
 
 
 def _terminate(children: list[subprocess.Popen]) -> None:
-    """SIGTERM each child (its last checkpoint stays), then kill what is left after a minute."""
+    """SIGTERM each child (a training one saves its state at the iteration it is in), then
+    kill what is left after a minute."""
     for child in children:
         child.terminate()
     for child in children:
