@@ -104,8 +104,10 @@ METRICS = (
     Metric("fid_a", "FID^a ↓", 3, _score(lambda m: m.get("fid_a")), optional=True),
     Metric("diversity", "Diversity →", 3, _score(lambda m: m["diversity"]["mean"])),
     Metric("multimodality", "Multimodality →", 3, _score(lambda m: m["multimodality"]["mean"])),
-    Metric("nearest_clip", "Nearest clip (m) →", 3, _median_distance("memorisation"), True),
-    Metric("closest_pair", "Closest pair (m) →", 3, _median_distance("separation"), True),
+    Metric(
+        "nearest_clip", "Nearest clip (m) →", 3, _median_distance("memorisation"), optional=True
+    ),
+    Metric("closest_pair", "Closest pair (m) →", 3, _median_distance("separation"), optional=True),
 )
 
 

@@ -2,14 +2,18 @@
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from toy_data import SMALL_D_WIDTHS, small_generator_config, toy_dataset
 
+from core.checkpoint import load_tensors
 from core.training import Trainer, TrainingConfig
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -169,11 +173,6 @@ def test_train_resume_keeps_the_runs_discriminator_norm_and_refuses_another(tmp_
 
 
 def test_sigterm_stops_training_with_a_state_that_resumes_bit_exactly(tmp_path):
-    import signal
-    import time
-
-    from core.checkpoint import load_tensors
-
     common = ("train", "--data", "synthetic", "--persons", 1, "--batch-size", 2,
               "--checkpoint-every", 1000, "--log-every", 1, "--eval-every", 0, "--threads", 1,
               "--kernels", "reference")  # fmt: skip
@@ -199,11 +198,7 @@ def test_sigterm_stops_training_with_a_state_that_resumes_bit_exactly(tmp_path):
     assert resumed.returncode == 0 and straight.returncode == 0, resumed.stderr + straight.stderr
     a = load_tensors(stopped / "model.safetensors")[0]
     b = load_tensors(tmp_path / "straight" / "model.safetensors")[0]
-    assert a.keys() == b.keys() and all(torch_equal(a[k], b[k]) for k in a)
-
-
-def torch_equal(x, y) -> bool:
-    return x.dtype == y.dtype and bool((x == y).all())
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
 def test_the_command_lines_choices_mirror_the_trainers():
