@@ -312,7 +312,8 @@ def _add_train_arguments(t: argparse.ArgumentParser) -> None:
                    help="start the generator from this model's weights (same kind, config and "
                    "classes; the persons may differ: docs/training.md); not with --resume")  # fmt: skip
     t.add_argument("--iterations", type=int, default=None,
-                   help="default: the model's published budget, else 20000")  # fmt: skip
+                   help="default: the model's published budget, else 20000; --resume keeps "
+                   "the run's own unless given")  # fmt: skip
     t.add_argument("--batch-size", type=int, default=None,
                    help="default: the model's published one (actformer, csgn 64; "
                    "action2motion 128; actor 20)")  # fmt: skip
@@ -323,9 +324,12 @@ def _add_train_arguments(t: argparse.ArgumentParser) -> None:
                    help="the first N iterations train the discriminator only (default 0; for a "
                    "fresh discriminator facing an --init-generator model); --resume keeps the "
                    "run's own")  # fmt: skip
-    t.add_argument("--seed", type=seed_argument, default=0, help="0..2^31-1")
-    t.add_argument("--checkpoint-every", type=int, default=500)
-    t.add_argument("--log-every", type=int, default=10)
+    t.add_argument("--seed", type=seed_argument, default=None,
+                   help="0..2^31-1 (default 0); --resume keeps the run's own")  # fmt: skip
+    t.add_argument("--checkpoint-every", type=int, default=None,
+                   help="default 500; --resume keeps the run's own unless given")  # fmt: skip
+    t.add_argument("--log-every", type=int, default=None,
+                   help="default 10; --resume keeps the run's own unless given")  # fmt: skip
     t.add_argument("--sqrt-class-sampling", action="store_true")
     t.add_argument("--no-person-permutation", action="store_true")
     t.add_argument(
@@ -353,15 +357,16 @@ def _add_train_arguments(t: argparse.ArgumentParser) -> None:
     quality.add_argument("--eval-every", type=int, default=None, metavar="N",
                          help=f"score the sampling weights every N iterations on a validation "
                          f"split (default {DEFAULT_EVAL_EVERY} where a recogniser fits the data, "
-                         "else off; 0: off)")  # fmt: skip
-    quality.add_argument("--eval-per-class", type=int, default=20, metavar="K",
-                         help="generated samples per class for each score (fixed latents)")  # fmt: skip
+                         "else off; 0: off); --resume keeps the run's own unless given")  # fmt: skip
+    quality.add_argument("--eval-per-class", type=int, default=None, metavar="K",
+                         help="generated samples per class for each score (fixed latents; "
+                         "default 20); --resume keeps the run's own unless given")  # fmt: skip
     quality.add_argument("--eval-raw", action="store_true",
                          help="with a weight average, also score the raw weights (raw_val_*); "
                          "--keep-best then keeps whichever set scores better")  # fmt: skip
     quality.add_argument("--keep-best", choices=KEEP_BEST, default=None,
                          help="keep the best-scoring weights in best/model.safetensors (fid_a: "
-                         "several persons)")  # fmt: skip
+                         "several persons); --resume keeps the run's own unless given")  # fmt: skip
     quality.add_argument("--recognizer", default="default",
                          help="recogniser for the scores: 'default' or a file")  # fmt: skip
     quality.add_argument("--validation", default="auto", metavar="SPEC",
@@ -526,51 +531,54 @@ def cmd_train(args: argparse.Namespace) -> int:
     try:
         dataset = load_dataset(args.data, args.persons, seed=0)
         saved = saved_training_settings(info) if info else {}  # the run's own choices
+
+        def own(given, field: str, default):
+            """A flag given on the command line, else the resumed run's own, else `default`."""
+            return given if given is not None else saved.get(field, default)
+
         filter_norm = training_fields.get("d_filter_norm") or saved.get("d_filter_norm")
         for flag, use in (("--bf16", "--precision bf16"), ("--compile", "--kernels fast")):
             if getattr(args, flag[2:]):
                 print(f"warning: {flag} is deprecated, use {use}", file=sys.stderr)
         kernels = args.kernels or ("fast" if args.compile else saved.get("kernels", "fast"))
         precision = args.precision or ("bf16" if args.bf16 else saved.get("precision", "auto"))
-        ema_decay = args.ema_decay
-        if ema_decay is None:
-            ema_decay = (
-                saved.get("ema_decay", DEFAULT_EMA_DECAY) if args.resume else DEFAULT_EMA_DECAY
-            )
+        ema_decay = own(args.ema_decay, "ema_decay", DEFAULT_EMA_DECAY)
         eval_explicit = (  # asked for: a recogniser or split that cannot score is an error
             args.eval_every is not None
             or args.keep_best is not None
             or args.recognizer != "default"
             or args.single_person_recognizer != "default"
         )
-        eval_every = args.eval_every if args.eval_every is not None else DEFAULT_EVAL_EVERY
-        if args.keep_best and not eval_every:
+        eval_every = own(args.eval_every, "eval_every", DEFAULT_EVAL_EVERY)
+        keep_best = own(args.keep_best, "keep_best", None) if eval_every else args.keep_best
+        if keep_best and not eval_every:
             raise UsageError("--keep-best needs --eval-every > 0")
+        seed = own(args.seed, "seed", 0)
+        if args.seed is not None and seed != saved.get("seed", seed):
+            raise UsageError(f"--seed {args.seed}: the run in {out} has --seed {saved['seed']}")
         published = kind.training
         ablations = {
             name: training_fields.get(name, saved.get(name, TRAINING_DEFAULTS.get(name)))
             for name in ("loss", "prior", "single_length_scale", "discriminator_pooling")
         }
-        iterations = published.get("iterations", 20000)
         config = TrainingConfig.for_model(
             kind.name,
-            iterations=args.iterations if args.iterations is not None else iterations,
-            # --resume: the run's own batch size and learning rate unless given
-            batch_size=args.batch_size or saved.get("batch_size", published["batch_size"]),
-            lr=args.lr if args.lr is not None else saved.get("lr", published["lr"]),
-            seed=args.seed,
-            checkpoint_every=args.checkpoint_every,
-            log_every=args.log_every,
-            sqrt_class_sampling=args.sqrt_class_sampling,
-            permute_persons=not args.no_person_permutation,
+            iterations=own(args.iterations, "iterations", published.get("iterations", 20000)),
+            batch_size=own(args.batch_size, "batch_size", published["batch_size"]),
+            lr=own(args.lr, "lr", published["lr"]),
+            seed=seed,
+            checkpoint_every=own(args.checkpoint_every, "checkpoint_every", 500),
+            log_every=own(args.log_every, "log_every", 10),
+            sqrt_class_sampling=args.sqrt_class_sampling or saved.get("sqrt_class_sampling", False),
+            permute_persons=not args.no_person_permutation and saved.get("permute_persons", True),
             precision=precision,
             kernels=kernels,
             ema_decay=ema_decay,
             eval_every=eval_every,
-            eval_per_class=args.eval_per_class,
-            eval_raw=args.eval_raw,
-            keep_best=args.keep_best,
-            d_warmup=args.d_warmup if args.d_warmup is not None else saved.get("d_warmup", 0),
+            eval_per_class=own(args.eval_per_class, "eval_per_class", 20),
+            eval_raw=args.eval_raw or saved.get("eval_raw", False),
+            keep_best=keep_best,
+            d_warmup=own(args.d_warmup, "d_warmup", 0),
             init_generator=saved.get("init_generator"),  # a resumed run's, for the record
             init_generator_sha256=saved.get("init_generator_sha256"),
             device=args.device,

@@ -172,6 +172,26 @@ def test_train_resume_keeps_the_runs_discriminator_norm_and_refuses_another(tmp_
     assert "discriminator config differs" in other.stderr and "per-joint" in other.stderr
 
 
+def test_resume_keeps_the_runs_own_settings_unless_given_and_refuses_another_seed(tmp_path):
+    run = tmp_path / "run"
+    common = ("train", "--data", "synthetic", "--persons", 1, "--batch-size", 2, "--threads", 1,
+              "--kernels", "reference", "--out", run)  # fmt: skip
+    first = run_main(*common, "--iterations", 2, "--seed", 5, "--log-every", 1,
+                     "--checkpoint-every", 1, "--eval-every", 0)  # fmt: skip
+    assert first.returncode == 0, first.stderr
+    longer = run_main(*common, "--iterations", 3, "--resume")  # only the new budget given
+    assert longer.returncode == 0, longer.stderr
+    training = json.loads((run / "run.json").read_text())["training"]
+    assert (training["seed"], training["log_every"], training["checkpoint_every"]) == (5, 1, 1)
+    assert (training["eval_every"], training["iterations"]) == (0, 3)
+    logged = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert [row["iteration"] for row in logged if "d_loss" in row] == [1, 2, 3]
+    bare = run_main(*common, "--resume")  # the run's own 3 iterations: nothing left to do
+    assert bare.returncode == 0 and "trained to iteration 3" in bare.stdout, bare.stderr
+    other = run_main(*common, "--resume", "--seed", 6)
+    assert other.returncode == 2 and "--seed 6" in other.stderr and "--seed 5" in other.stderr
+
+
 def test_sigterm_stops_training_with_a_state_that_resumes_bit_exactly(tmp_path):
     common = ("train", "--data", "synthetic", "--persons", 1, "--batch-size", 2,
               "--checkpoint-every", 1000, "--log-every", 1, "--eval-every", 0, "--threads", 1,
