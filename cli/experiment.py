@@ -8,8 +8,9 @@ to the run folder's ``train.log`` / ``evaluate.log``; the runner prints one line
 A finished run (at the budget, its evaluation stamped with the row's hash) is never
 retrained; its results are copied to the committed results folder, where they count as
 finished on a machine that never had the run folder. A table's ``[[prerequisites]]``
-(``prepare`` / ``train-recognizer`` commands) are run first where their outputs are
-missing; ``--rows`` picks rows and their order, ``--seeds`` the seeds (to plan runs that
+(``prepare`` / ``train-recognizer`` commands) are run where their outputs are missing:
+those the trainings need (the data) first, the others (recognisers) in a job slot of their
+own beside the first trainings, whose evaluations wait for them; ``--rows`` picks rows and their order, ``--seeds`` the seeds (to plan runs that
 finish within a session). ``status`` lists the runs; ``table``
 rewrites the Markdown, JSON and figure from the finished evaluations only, and will not
 replace a table that lists more finished runs than it finds. Bad table files are one-line
@@ -262,6 +263,9 @@ class TableRunner:
         self._children: set[subprocess.Popen] = set()
         self._guard = threading.Lock()
         self._stopping = False
+        self._evaluable = threading.Event()  # the evaluation prerequisites are settled
+        self._inputs_made = False  # ... and were all made
+        self._waiting: list[_Job] = []  # trained, their evaluation waiting for those
 
     def jobs_to_do(self) -> list[_Job]:
         """Every run folder of the tables, in table order, with the rows that need it;
@@ -292,15 +296,18 @@ class TableRunner:
 
         return sorted((j for j in jobs if first_chosen(j) < len(order)), key=first_chosen)
 
-    def make_prerequisites(self) -> bool:
+    def make_prerequisites(self, for_training: bool | None = None) -> bool:
         """Run each table's prerequisite commands whose output does not exist yet, in
-        order (their logs and costs go under RUNS/_prerequisites); False when one failed."""
+        order (their logs and costs go under RUNS/_prerequisites); False when one failed.
+        ``for_training`` True: only those the training commands need (the data); False:
+        only the others (recognisers, needed by the evaluations); None: all."""
         wanted: dict[str, tuple[TableConfig, Prerequisite]] = {}
         for config in self.configs:
             for prerequisite in config.prerequisites:
                 wanted.setdefault(prerequisite.output, (config, prerequisite))
         for output, (config, prerequisite) in wanted.items():
-            if Path(output).exists():
+            needed = any(c.trains_with(output) for c in self.configs)
+            if Path(output).exists() or for_training not in (None, needed):
                 continue
             log = self.runs / PREREQUISITES_FOLDER / (Path(output).name + ".log")
             log.parent.mkdir(parents=True, exist_ok=True)
@@ -314,7 +321,10 @@ class TableRunner:
         return True
 
     def run(self) -> dict[str, list[str]]:
-        if not self.make_prerequisites():
+        """The training prerequisites first; then, ``jobs`` at a time, the evaluation
+        prerequisites (first in the queue) beside the trainings, each training's evaluation
+        waiting until they are made."""
+        if not self.make_prerequisites(for_training=True):
             return self.report
         todo, elsewhere = [], 0
         for job in self.jobs_to_do():
@@ -331,19 +341,43 @@ class TableRunner:
         running = f", {elsewhere} running in another runner" if elsewhere else ""
         self.say(f"{names}: {total - len(todo) - elsewhere} of {total} runs finished"
                  f"{running}, {len(todo)} to do")  # fmt: skip
+        self._evaluable.clear()
+        self._inputs_made, self._waiting = False, []
         with ThreadPoolExecutor(max_workers=max(1, self.jobs)) as pool:
-            pending = {pool.submit(self._work, job) for job in todo}
+            pending = {pool.submit(self._make_evaluation_inputs)}
+            pending |= {pool.submit(self._work, job) for job in todo}
             try:
                 while pending:  # a timed wait, so that signals reach the main thread
                     finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
                     for future in finished:
                         future.result()
+                    pending |= {pool.submit(self._work, job) for job in self._released()}
             except BaseException:
                 self.stop()
                 for future in pending:
                     future.cancel()
                 raise
         return self.report
+
+    def _make_evaluation_inputs(self) -> None:
+        """The prerequisites only the evaluations need; then the trained runs that waited
+        for them may be evaluated (`_released`), or fail if one could not be made."""
+        try:
+            made = self.make_prerequisites(for_training=False)
+        except _Stopped:
+            made = False
+        with self._guard:
+            self._inputs_made = made
+            self._evaluable.set()
+
+    def _released(self) -> list[_Job]:
+        """The trained runs that waited for the evaluation prerequisites, once those are
+        settled (made, or failed: `_work` then reports each run failed)."""
+        with self._guard:
+            if not self._evaluable.is_set():
+                return []
+            waiting, self._waiting = self._waiting, []
+        return waiting
 
     def stop(self) -> None:
         """Terminate the running subprocesses (a training one saves its state first) and start
@@ -390,7 +424,15 @@ class TableRunner:
             return
         try:
             if self._train(job):
-                self._evaluate(job)
+                with self._guard:
+                    settled, made = self._evaluable.is_set(), self._inputs_made
+                    if not settled:
+                        self._waiting.append(job)  # `run` submits it again once settled
+                if made:
+                    self._evaluate(job)
+                elif settled:
+                    self._failed(job.name, "not evaluated: a prerequisite of its evaluation "
+                                 "failed", self.runs / PREREQUISITES_FOLDER)  # fmt: skip
         except _Stopped:
             pass
         finally:

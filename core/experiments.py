@@ -175,6 +175,13 @@ class TableConfig:
     def recognizer_of(self, row: Row) -> str:
         return self.evaluation.recognizer if row.recognizer is None else row.recognizer
 
+    def trains_with(self, output: str) -> bool:
+        """Whether the training commands name ``output`` (the data, or a path among the
+        flags): a prerequisite the runs need before they train, not only to be evaluated."""
+        target = Path(output)
+        words = (self.data, *self.flags, *(flag for row in self.rows for flag in row.flags))
+        return any(Path(word) == target for word in words)
+
     # --- command lines and hashes ------------------------------------------------------
 
     def train_flags(self, row: Row) -> tuple[str, ...]:

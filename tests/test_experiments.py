@@ -342,6 +342,16 @@ FAKE_MAIN = textwrap.dedent(
     if argv[0] in ("prepare", "train-recognizer"):
         if os.environ.get("FAKE_PREREQUISITE_FAIL"):
             sys.exit(3)
+        if argv[0] == "train-recognizer" and os.environ.get("FAKE_RECOGNIZER_FAIL"):
+            sys.exit(4)
+        if argv[0] == "train-recognizer" and os.environ.get("FAKE_RECOGNIZER_WAITS"):
+            import time  # a long training: until two runs have trained beside it
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline:
+                lines = Path(os.environ["FAKE_CALLS"]).read_text().splitlines()
+                if sum(json.loads(line)[0] == "train" for line in lines) >= 2:
+                    break
+                time.sleep(0.05)
         if os.environ.get("FAKE_PREREQUISITE_HANG"):  # a long training, until stopped
             Path(os.environ["FAKE_PREREQUISITE_HANG"]).write_text(str(os.getpid()))
             import time
@@ -352,6 +362,8 @@ FAKE_MAIN = textwrap.dedent(
         else:
             out.parent.mkdir(parents=True, exist_ok=True)
             out.write_bytes(b"weights")
+            with open(os.environ["FAKE_CALLS"], "a") as calls:
+                calls.write(json.dumps(["(recogniser written)"]) + "\\n")
     if argv[0] == "evaluate":
         seed = int(Path(value("--checkpoint")).parent.name.removeprefix("seed"))
         section = {"accuracy": 0.5 + 0.1 * seed, "fid_w": 3.0 + seed, "fid_m": 6.0, "fid_a": None,
@@ -608,7 +620,7 @@ def test_prerequisites_are_made_once_before_any_run(tmp_path, fake_main, monkeyp
     first = calls()
     made = [c[0] for c in first]
     assert not any("--resume" in c for c in first)  # nothing to resume yet
-    assert made[:2] == ["prepare", "train-recognizer"] and "prepare" not in made[2:]
+    assert made[0] == "prepare" and "prepare" not in made[1:] and "train-recognizer" in made
     assert len(report["trained"]) == 4 and report["failed"] == []
     assert (tmp_path / "made" / "rec.safetensors").read_bytes() == b"weights"
     costs = (runs / "_prerequisites" / "costs.jsonl").read_text().splitlines()
@@ -623,7 +635,7 @@ def test_prerequisites_are_made_once_before_any_run(tmp_path, fake_main, monkeyp
     assert f"prerequisite {tmp_path / 'made' / 'cache'}: present" in printed
     assert f"prerequisite {tmp_path / 'made' / 'rec.safetensors'}: missing (run makes" in printed
     _runner(config, runs, main).run()
-    assert [c[0] for c in calls()] == ["train-recognizer"]
+    assert [c[0] for c in calls()] == ["train-recognizer", "(recogniser written)"]
     # a recogniser training killed before its end left its state: the next run resumes it
     (tmp_path / "made" / "rec.safetensors").unlink()
     (tmp_path / "made" / "rec.training_state.safetensors").write_bytes(b"-")
@@ -635,10 +647,38 @@ def test_prerequisites_are_made_once_before_any_run(tmp_path, fake_main, monkeyp
     assert (f"prerequisite {tmp_path / 'made' / 'rec.safetensors'}: missing, its training "
             "unfinished (run resumes it first)") in capsys.readouterr().out  # fmt: skip
     _runner(config, runs, main).run()
-    [call] = calls()
+    call, _ = calls()
     assert call[0] == "train-recognizer" and call[-1] == "--resume"
     last = log.read_text().split("\n")[-2]
     assert last.startswith("$ main.py train-recognizer ") and last.endswith(" --resume")
+
+
+def test_runs_train_beside_the_recogniser_and_are_evaluated_once_it_is_written(
+    tmp_path, fake_main, monkeypatch
+):
+    from cli.experiment import load_checked
+
+    main, calls = fake_main
+    config = load_checked(write_table(tmp_path, _with_prerequisites(tmp_path)))
+    assert config.trains_with(config.prerequisites[0].output)  # the data
+    assert not config.trains_with(config.prerequisites[1].output)  # only evaluations use it
+    monkeypatch.setenv("FAKE_RECOGNIZER_WAITS", "1")
+    report = _runner(config, tmp_path / "runs", main, jobs=2).run()
+    order = [c[0] for c in calls()]
+    assert len(report["trained"]) == len(report["evaluated"]) == 4 and report["failed"] == []
+    written = order.index("(recogniser written)")
+    assert order[0] == "prepare" and order.index("train-recognizer") < written
+    assert order[:written].count("train") >= 2  # trained while the recogniser trained
+    assert "evaluate" not in order[:written] and order.count("evaluate") == 4
+    # a recogniser that cannot be made: the runs still train, none is evaluated
+    monkeypatch.delenv("FAKE_RECOGNIZER_WAITS")
+    monkeypatch.setenv("FAKE_RECOGNIZER_FAIL", "1")
+    (tmp_path / "made" / "rec.safetensors").unlink()
+    report = _runner(config, tmp_path / "fresh", main, jobs=2).run()
+    assert len(report["trained"]) == 4 and report["evaluated"] == []
+    assert sorted(report["failed"]) == sorted([config.prerequisites[1].output,
+                                               *report["trained"]])  # fmt: skip
+    assert "evaluate" not in [c[0] for c in calls()]
 
 
 def test_stopping_the_runner_stops_the_prerequisite_it_runs(tmp_path, fake_main, monkeypatch):
