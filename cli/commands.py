@@ -554,7 +554,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         if keep_best and not eval_every:
             raise UsageError("--keep-best needs --eval-every > 0")
         seed = own(args.seed, "seed", 0)
-        if args.seed is not None and seed != saved.get("seed", seed):
+        if args.seed is not None and args.seed != saved.get("seed", args.seed):
             raise UsageError(f"--seed {args.seed}: the run in {out} has --seed {saved['seed']}")
         published = kind.training
         ablations = {

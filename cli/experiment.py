@@ -263,8 +263,7 @@ class TableRunner:
         self._children: set[subprocess.Popen] = set()
         self._guard = threading.Lock()
         self._stopping = False
-        self._evaluable = threading.Event()  # the evaluation prerequisites are settled
-        self._inputs_made = False  # ... and were all made
+        self._inputs_made: bool | None = None  # the evaluation prerequisites; None: unsettled
         self._waiting: list[_Job] = []  # trained, their evaluation waiting for those
 
     def jobs_to_do(self) -> list[_Job]:
@@ -296,18 +295,18 @@ class TableRunner:
 
         return sorted((j for j in jobs if first_chosen(j) < len(order)), key=first_chosen)
 
-    def make_prerequisites(self, for_training: bool | None = None) -> bool:
+    def make_prerequisites(self, for_training: bool) -> bool:
         """Run each table's prerequisite commands whose output does not exist yet, in
         order (their logs and costs go under RUNS/_prerequisites); False when one failed.
-        ``for_training`` True: only those the training commands need (the data); False:
-        only the others (recognisers, needed by the evaluations); None: all."""
+        ``for_training`` True: those the training commands need (the data); False: the
+        others (recognisers, needed by the evaluations only)."""
         wanted: dict[str, tuple[TableConfig, Prerequisite]] = {}
         for config in self.configs:
             for prerequisite in config.prerequisites:
                 wanted.setdefault(prerequisite.output, (config, prerequisite))
         for output, (config, prerequisite) in wanted.items():
             needed = any(c.trains_with(output) for c in self.configs)
-            if Path(output).exists() or for_training not in (None, needed):
+            if Path(output).exists() or needed != for_training:
                 continue
             log = self.runs / PREREQUISITES_FOLDER / (Path(output).name + ".log")
             log.parent.mkdir(parents=True, exist_ok=True)
@@ -341,8 +340,7 @@ class TableRunner:
         running = f", {elsewhere} running in another runner" if elsewhere else ""
         self.say(f"{names}: {total - len(todo) - elsewhere} of {total} runs finished"
                  f"{running}, {len(todo)} to do")  # fmt: skip
-        self._evaluable.clear()
-        self._inputs_made, self._waiting = False, []
+        self._inputs_made, self._waiting = None, []
         with ThreadPoolExecutor(max_workers=max(1, self.jobs)) as pool:
             pending = {pool.submit(self._make_evaluation_inputs)}
             pending |= {pool.submit(self._work, job) for job in todo}
@@ -368,13 +366,12 @@ class TableRunner:
             made = False
         with self._guard:
             self._inputs_made = made
-            self._evaluable.set()
 
     def _released(self) -> list[_Job]:
         """The trained runs that waited for the evaluation prerequisites, once those are
         settled (made, or failed: `_work` then reports each run failed)."""
         with self._guard:
-            if not self._evaluable.is_set():
+            if self._inputs_made is None:
                 return []
             waiting, self._waiting = self._waiting, []
         return waiting
@@ -425,12 +422,12 @@ class TableRunner:
         try:
             if self._train(job):
                 with self._guard:
-                    settled, made = self._evaluable.is_set(), self._inputs_made
-                    if not settled:
+                    made = self._inputs_made
+                    if made is None:
                         self._waiting.append(job)  # `run` submits it again once settled
                 if made:
                     self._evaluate(job)
-                elif settled:
+                elif made is False:
                     self._failed(job.name, "not evaluated: a prerequisite of its evaluation "
                                  "failed", self.runs / PREREQUISITES_FOLDER)  # fmt: skip
         except _Stopped:
