@@ -491,15 +491,168 @@ def _stop_on_signals(trainer, distributed: bool):
             signal.signal(number, handler)
 
 
+def _training_config(args: argparse.Namespace, kind, saved: dict, training_fields: dict, out: Path):
+    """The `TrainingConfig` of this run: each setting as given on the command line, else the
+    resumed run's own (``saved``), else the model kind's published default."""
+    from core.training import TrainingConfig
+
+    def own(given, field: str, default):
+        """A flag given on the command line, else the resumed run's own, else `default`."""
+        return given if given is not None else saved.get(field, default)
+
+    for flag, use in (("--bf16", "--precision bf16"), ("--compile", "--kernels fast")):
+        if getattr(args, flag[2:]):
+            print(f"warning: {flag} is deprecated, use {use}", file=sys.stderr)
+    eval_every = own(args.eval_every, "eval_every", DEFAULT_EVAL_EVERY)
+    keep_best = own(args.keep_best, "keep_best", None) if eval_every else args.keep_best
+    if keep_best and not eval_every:
+        raise UsageError("--keep-best needs --eval-every > 0")
+    if args.seed is not None and args.seed != saved.get("seed", args.seed):
+        raise UsageError(f"--seed {args.seed}: the run in {out} has --seed {saved['seed']}")
+    filter_norm = training_fields.get("d_filter_norm") or saved.get("d_filter_norm")
+    published = kind.training
+    ablations = {
+        name: training_fields.get(name, saved.get(name, TRAINING_DEFAULTS.get(name)))
+        for name in ("loss", "prior", "single_length_scale", "discriminator_pooling")
+    }
+    return TrainingConfig.for_model(
+        kind.name,
+        iterations=own(args.iterations, "iterations", published.get("iterations", 20000)),
+        batch_size=own(args.batch_size, "batch_size", published["batch_size"]),
+        lr=own(args.lr, "lr", published["lr"]),
+        seed=own(args.seed, "seed", 0),
+        checkpoint_every=own(args.checkpoint_every, "checkpoint_every", 500),
+        log_every=own(args.log_every, "log_every", 10),
+        sqrt_class_sampling=args.sqrt_class_sampling or saved.get("sqrt_class_sampling", False),
+        permute_persons=not args.no_person_permutation and saved.get("permute_persons", True),
+        precision=args.precision or ("bf16" if args.bf16 else saved.get("precision", "auto")),
+        kernels=args.kernels or ("fast" if args.compile else saved.get("kernels", "fast")),
+        ema_decay=own(args.ema_decay, "ema_decay", DEFAULT_EMA_DECAY),
+        eval_every=eval_every,
+        eval_per_class=own(args.eval_per_class, "eval_per_class", 20),
+        eval_raw=args.eval_raw or saved.get("eval_raw", False),
+        keep_best=keep_best,
+        d_warmup=own(args.d_warmup, "d_warmup", 0),
+        init_generator=saved.get("init_generator"),  # a resumed run's, for the record
+        init_generator_sha256=saved.get("init_generator_sha256"),
+        device=args.device,
+        **ablations,
+        **({"d_filter_norm": filter_norm} if filter_norm else {}),
+    )
+
+
+def _model_config(args: argparse.Namespace, kind, info: dict, dataset, model_fields: dict,
+                  out: Path):  # fmt: skip
+    """The model's config: a resumed run's own with the model flags applied, else the kind's
+    config for ``dataset`` with them."""
+    if info.get(kind.config_key) is not None:
+        try:
+            model_config = kind.config_from_dict(info[kind.config_key])
+        except (TypeError, ValueError) as exc:
+            raise UsageError(f"{out / 'run.json'}: {kind.config_key}: {exc}") from None
+        return replace(model_config, **model_fields)
+    try:
+        return kind.config_for(dataset, **model_fields)
+    except ValueError as exc:
+        if model_fields.get("tokens") != "graphconv":
+            raise
+        raise UsageError(f"--generator-tokens graphconv with --data {args.data}: {exc}") from None
+
+
+def _in_training_validation(args: argparse.Namespace, dataset, config):
+    """The validation set that scores the run every ``config.eval_every`` iterations, and
+    the config, with the scoring turned off where no recogniser fits and none was asked for."""
+    from core.checkpoint import CheckpointError
+
+    validation = None
+    if config.eval_every:
+        from core.validation import ValidationError, validation_for
+
+        asked = (  # asked for: a recogniser or split that cannot score is an error
+            args.eval_every is not None
+            or args.keep_best is not None
+            or args.recognizer != "default"
+            or args.single_person_recognizer != "default"
+        )
+        try:
+            validation = validation_for(args.data, dataset, args.recognizer, args.validation,
+                                        args.single_person_recognizer)  # fmt: skip
+        except (ValidationError, CheckpointError) as exc:
+            if asked:
+                raise UsageError(f"--eval-every: {exc}") from None
+            print(f"note: in-training evaluation is off: {exc}", file=sys.stderr)
+            config = replace(config, eval_every=0, keep_best=None)
+    if config.keep_best == "fid_a" and (validation is None or not validation.single_person):
+        raise UsageError(
+            "--keep-best fid_a: FID^a needs several persons; this run has one"
+            if dataset.persons == 1
+            else f"--keep-best fid_a: no one-person recogniser of skeleton "
+            f"{dataset.skeleton.name} for FID^a (--single-person-recognizer "
+            f"{args.single_person_recognizer})"
+        )
+    return validation, config
+
+
+def _start(trainer, args: argparse.Namespace) -> None:
+    """Report the trainer's kernels and precision, then resume the run or warm-start it."""
+    from core.checkpoint import CheckpointError
+
+    if trainer.rank == 0:
+        print(f"model {trainer.kind.name}, kernels {trainer.config.kernels}, "
+              f"{trainer.precision.describe()}", file=sys.stderr)  # fmt: skip
+        if trainer.precision.warning:
+            print(f"warning: {trainer.precision.warning}", file=sys.stderr)
+    if args.resume:
+        trainer.resume()
+    elif args.init_generator:
+        try:
+            row = trainer.start_from(args.init_generator)
+        except CheckpointError as exc:
+            raise UsageError(f"--init-generator: {exc}") from None
+        if row is not None and trainer.rank == 0:
+            print(f"iteration 0 (from {args.init_generator}): {_validation_text(row)}",
+                  file=sys.stderr)  # fmt: skip
+
+
+def _train_with_progress(trainer, out: Path, distributed: bool) -> int:
+    """Train to the config's iterations with a progress bar; the exit status (128 + the
+    signal's number when a signal stopped it)."""
+    from tqdm import tqdm
+
+    show = trainer.rank == 0
+    bar = tqdm(total=trainer.config.iterations, initial=trainer.iteration, disable=not show,
+               unit="it", dynamic_ncols=True)  # fmt: skip
+    last = trainer.iteration
+    with _stop_on_signals(trainer, distributed) as caught:
+        for event in trainer.steps():
+            bar.update(event.iteration - last)
+            last = event.iteration
+            if event.terms is not None:
+                bar.set_postfix({k: f"{v:.3f}" for k, v in event.terms.items()})
+            else:
+                bar.set_postfix(d=f"{event.d_loss:.3f}", g=f"{event.g_loss:.3f}",
+                                real=f"{event.d_real:.2f}", fake=f"{event.d_fake:.2f}")  # fmt: skip
+            if event.validation is not None and show:
+                bar.write(f"iteration {event.iteration}: {_validation_text(event.validation)}")
+    bar.update(trainer.iteration - last)
+    bar.close()
+    if caught:
+        name = signal.Signals(caught[0]).name
+        print(f"stopped by {name} at iteration {trainer.iteration}: the training state is "
+              f"saved in {out}; --resume continues", file=sys.stderr)  # fmt: skip
+        return 128 + caught[0]
+    if show:
+        print(f"trained to iteration {trainer.iteration}; model in {out / 'model.safetensors'}")
+    return 0
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     import torch
     import torch.distributed as dist
-    from tqdm import tqdm
 
-    from core.checkpoint import CheckpointError
     from core.data.dataset import load_dataset
     from core.models.kinds import DEFAULT_KIND, get_kind
-    from core.training import TRAINING_STATE, Trainer, TrainingConfig, saved_training_settings
+    from core.training import TRAINING_STATE, Trainer, saved_training_settings
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -531,139 +684,14 @@ def cmd_train(args: argparse.Namespace) -> int:
     try:
         dataset = load_dataset(args.data, args.persons, seed=0)
         saved = saved_training_settings(info) if info else {}  # the run's own choices
-
-        def own(given, field: str, default):
-            """A flag given on the command line, else the resumed run's own, else `default`."""
-            return given if given is not None else saved.get(field, default)
-
-        filter_norm = training_fields.get("d_filter_norm") or saved.get("d_filter_norm")
-        for flag, use in (("--bf16", "--precision bf16"), ("--compile", "--kernels fast")):
-            if getattr(args, flag[2:]):
-                print(f"warning: {flag} is deprecated, use {use}", file=sys.stderr)
-        kernels = args.kernels or ("fast" if args.compile else saved.get("kernels", "fast"))
-        precision = args.precision or ("bf16" if args.bf16 else saved.get("precision", "auto"))
-        ema_decay = own(args.ema_decay, "ema_decay", DEFAULT_EMA_DECAY)
-        eval_explicit = (  # asked for: a recogniser or split that cannot score is an error
-            args.eval_every is not None
-            or args.keep_best is not None
-            or args.recognizer != "default"
-            or args.single_person_recognizer != "default"
-        )
-        eval_every = own(args.eval_every, "eval_every", DEFAULT_EVAL_EVERY)
-        keep_best = own(args.keep_best, "keep_best", None) if eval_every else args.keep_best
-        if keep_best and not eval_every:
-            raise UsageError("--keep-best needs --eval-every > 0")
-        seed = own(args.seed, "seed", 0)
-        if args.seed is not None and args.seed != saved.get("seed", args.seed):
-            raise UsageError(f"--seed {args.seed}: the run in {out} has --seed {saved['seed']}")
-        published = kind.training
-        ablations = {
-            name: training_fields.get(name, saved.get(name, TRAINING_DEFAULTS.get(name)))
-            for name in ("loss", "prior", "single_length_scale", "discriminator_pooling")
-        }
-        config = TrainingConfig.for_model(
-            kind.name,
-            iterations=own(args.iterations, "iterations", published.get("iterations", 20000)),
-            batch_size=own(args.batch_size, "batch_size", published["batch_size"]),
-            lr=own(args.lr, "lr", published["lr"]),
-            seed=seed,
-            checkpoint_every=own(args.checkpoint_every, "checkpoint_every", 500),
-            log_every=own(args.log_every, "log_every", 10),
-            sqrt_class_sampling=args.sqrt_class_sampling or saved.get("sqrt_class_sampling", False),
-            permute_persons=not args.no_person_permutation and saved.get("permute_persons", True),
-            precision=precision,
-            kernels=kernels,
-            ema_decay=ema_decay,
-            eval_every=eval_every,
-            eval_per_class=own(args.eval_per_class, "eval_per_class", 20),
-            eval_raw=args.eval_raw or saved.get("eval_raw", False),
-            keep_best=keep_best,
-            d_warmup=own(args.d_warmup, "d_warmup", 0),
-            init_generator=saved.get("init_generator"),  # a resumed run's, for the record
-            init_generator_sha256=saved.get("init_generator_sha256"),
-            device=args.device,
-            **ablations,
-            **({"d_filter_norm": filter_norm} if filter_norm else {}),
-        )
-        if info.get(kind.config_key) is not None:  # --resume: the run's model, then the flags
-            try:
-                model_config = kind.config_from_dict(info[kind.config_key])
-            except (TypeError, ValueError) as exc:
-                raise UsageError(f"{out / 'run.json'}: {kind.config_key}: {exc}") from None
-            model_config = replace(model_config, **model_fields)
-        else:
-            try:
-                model_config = kind.config_for(dataset, **model_fields)
-            except ValueError as exc:
-                if model_fields.get("tokens") != "graphconv":
-                    raise
-                raise UsageError(
-                    f"--generator-tokens graphconv with --data {args.data}: {exc}"
-                ) from None
-
-        validation = None
-        if config.eval_every:
-            from core.validation import ValidationError, validation_for
-
-            try:
-                validation = validation_for(args.data, dataset, args.recognizer, args.validation,
-                                            args.single_person_recognizer)  # fmt: skip
-            except (ValidationError, CheckpointError) as exc:
-                if eval_explicit:  # asked for: a usage error
-                    raise UsageError(f"--eval-every: {exc}") from None
-                print(f"note: in-training evaluation is off: {exc}", file=sys.stderr)
-                config = replace(config, eval_every=0, keep_best=None)
-        if config.keep_best == "fid_a" and (validation is None or not validation.single_person):
-            raise UsageError(
-                "--keep-best fid_a: FID^a needs several persons; this run has one"
-                if dataset.persons == 1
-                else f"--keep-best fid_a: no one-person recogniser of skeleton "
-                f"{dataset.skeleton.name} for FID^a (--single-person-recognizer "
-                f"{args.single_person_recognizer})"
-            )
+        config = _training_config(args, kind, saved, training_fields, out)
+        model_config = _model_config(args, kind, info, dataset, model_fields, out)
+        validation, config = _in_training_validation(args, dataset, config)
         trainer = Trainer(
             dataset, out, config, model_config, validation=validation, model=kind.name
         )
-        if trainer.rank == 0:
-            print(f"model {kind.name}, kernels {config.kernels}, {trainer.precision.describe()}",
-                  file=sys.stderr)  # fmt: skip
-            if trainer.precision.warning:
-                print(f"warning: {trainer.precision.warning}", file=sys.stderr)
-        if args.resume:
-            trainer.resume()
-        elif args.init_generator:
-            try:
-                row = trainer.start_from(args.init_generator)
-            except CheckpointError as exc:
-                raise UsageError(f"--init-generator: {exc}") from None
-            if row is not None and trainer.rank == 0:
-                print(f"iteration 0 (from {args.init_generator}): {_validation_text(row)}",
-                      file=sys.stderr)  # fmt: skip
-        show = trainer.rank == 0
-        bar = tqdm(total=config.iterations, initial=trainer.iteration, disable=not show,
-                   unit="it", dynamic_ncols=True)  # fmt: skip
-        last = trainer.iteration
-        with _stop_on_signals(trainer, distributed) as caught:
-            for event in trainer.steps():
-                bar.update(event.iteration - last)
-                last = event.iteration
-                if event.terms is not None:
-                    bar.set_postfix({k: f"{v:.3f}" for k, v in event.terms.items()})
-                else:
-                    bar.set_postfix(d=f"{event.d_loss:.3f}", g=f"{event.g_loss:.3f}",
-                                    real=f"{event.d_real:.2f}", fake=f"{event.d_fake:.2f}")  # fmt: skip
-                if event.validation is not None and show:
-                    bar.write(f"iteration {event.iteration}: {_validation_text(event.validation)}")
-        bar.update(trainer.iteration - last)
-        bar.close()
-        if caught:
-            name = signal.Signals(caught[0]).name
-            print(f"stopped by {name} at iteration {trainer.iteration}: the training state is "
-                  f"saved in {out}; --resume continues", file=sys.stderr)  # fmt: skip
-            return 128 + caught[0]
-        if show:
-            print(f"trained to iteration {trainer.iteration}; model in {out / 'model.safetensors'}")
+        _start(trainer, args)
+        return _train_with_progress(trainer, out, distributed)
     finally:
         if distributed:
             dist.destroy_process_group()
-    return 0
