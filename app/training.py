@@ -116,6 +116,30 @@ def can_resume(out_dir: str | Path) -> bool:
     return (folder / TRAINING_STATE).is_file() and (folder / "run.json").is_file()
 
 
+RESUMED_SETTINGS = ("iterations", "batch_size", "checkpoint_every")  # the panel's own fields
+
+
+def _count(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def resumable_settings(out_dir: str | Path) -> dict[str, int]:
+    """The persons, iterations, batch size and checkpoint period of the resumable run in
+    ``out_dir`` (its ``run.json``); ``{}`` when the folder holds no run that can be resumed
+    or its description cannot be read."""
+    if not can_resume(out_dir):
+        return {}
+    try:
+        info = read_run_info(out_dir)
+    except (ValueError, OSError):
+        return {}
+    training = info.get("training", {})
+    settings = {"persons": info["persons"]} if _count(info.get("persons")) else {}
+    if isinstance(training, dict):
+        settings.update({k: training[k] for k in RESUMED_SETTINGS if _count(training.get(k))})
+    return settings
+
+
 def default_trainer_factory(request: TrainingRequest) -> Trainer:
     """The full model on ``request.data``; a resumed run takes its model from ``run.json``.
     Where no recogniser or validation split fits the data, the run trains without scores

@@ -126,6 +126,54 @@ def test_start_pause_continue_stop_then_resume(qtbot, panel, tmp_path) -> None:
     assert panel.errors[1:] == []
 
 
+def test_a_run_folder_shows_its_own_settings_for_resume(qtbot, panel, tmp_path) -> None:
+    controller, run = panel.controller, tmp_path / "run"
+    panel.iterations_spin.setValue(90_000)
+    panel.batch_spin.setValue(3)
+    panel.checkpoint_spin.setValue(70_000)
+    panel.start_button.click()
+    qtbot.waitUntil(lambda: controller.last_iteration >= 2, timeout=WAIT_MS)
+    assert controller.stop_and_wait(WAIT_MS)
+    assert json.loads((run / "run.json").read_text())["training"]["batch_size"] == 3
+
+    broken = tmp_path / "broken"  # a run whose description cannot be read: nothing changes
+    broken.mkdir()
+    (broken / "training_state.safetensors").write_bytes(b"")
+    (broken / "run.json").write_text("{not json")
+    panel.ask_folder = lambda start: str(broken)
+    for spin, value in ((panel.iterations_spin, 11), (panel.batch_spin, 5),
+                        (panel.checkpoint_spin, 13)):  # fmt: skip
+        spin.setValue(value)
+    panel.browse_button.click()
+    values = (
+        panel.iterations_spin.value(),
+        panel.batch_spin.value(),
+        panel.checkpoint_spin.value(),
+    )
+    assert values == (11, 5, 13)
+
+    panel.persons_box.setCurrentIndex(panel.persons_box.findData(3))
+    panel.folder_edit.setText(str(run))
+    panel.folder_edit.editingFinished.emit()  # typed in: the run's own values come back
+    values = (
+        panel.iterations_spin.value(),
+        panel.batch_spin.value(),
+        panel.checkpoint_spin.value(),
+    )
+    assert values == (90_000, 3, 70_000) and panel.persons_box.currentData() == 2
+    panel.resume_button.click()
+    assert controller.active
+    assert (controller.request.iterations, controller.request.batch_size) == (90_000, 3)
+    assert controller.stop_and_wait(WAIT_MS)
+
+    settings = LabSettings()
+    settings.training_folder = str(run)  # a new window on the last run folder shows them too
+    again = TrainingPanel(TrainingController(panel.controller.factory), settings, print)
+    assert (again.iterations_spin.value(), again.batch_spin.value()) == (90_000, 3)
+    again.deleteLater()
+    assert panel.errors == []
+
+
 def test_preview_asks_for_a_fresh_checkpoint(qtbot, panel, tmp_path) -> None:
     panel.preview_button.click()  # nothing trained yet
     assert panel.errors and panel.errors[0][0] == "Nothing to preview"

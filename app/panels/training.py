@@ -58,6 +58,7 @@ from app.training import (
     TrainingStatus,
     can_resume,
     rate_and_eta,
+    resumable_settings,
 )
 from core.data.cache import MANIFEST, read_manifest
 from core.hardware import PRECISIONS, resolve_precision
@@ -246,6 +247,7 @@ class TrainingPanel(QWidget):
         controller.failed.connect(lambda message: self.report_error("Training failed", message))
         controller.note.connect(lambda message: self.report_error("Training goes on", message))
         controller.status_changed.connect(self._show_status)
+        self._show_run_settings()
         self._show_status(controller.status.value)
 
     # --- building -----------------------------------------------------------------------
@@ -266,7 +268,9 @@ class TrainingPanel(QWidget):
         self.iterations_spin = QSpinBox(box)
         self.iterations_spin.setRange(1, 10_000_000)
         self.iterations_spin.setValue(20_000)
-        self.iterations_spin.setToolTip("Total iterations (for a resumed run: the new total)")
+        self.iterations_spin.setToolTip(
+            "Total iterations (a run folder shows its own; for a resumed run: the new total)"
+        )
         self.batch_spin = QSpinBox(box)
         self.batch_spin.setRange(1, 4096)
         self.batch_spin.setValue(64)
@@ -292,6 +296,7 @@ class TrainingPanel(QWidget):
         )
         self.folder_edit = QLineEdit(self.settings.training_folder or _new_run_folder(), box)
         self.folder_edit.setToolTip("Run folder: metrics.jsonl, model.safetensors, checkpoints")
+        self.folder_edit.editingFinished.connect(self._show_run_settings)
         self.browse_button = QPushButton("…", box)
         self.browse_button.setToolTip("Choose the run folder")
         self.browse_button.clicked.connect(self._browse)
@@ -675,7 +680,29 @@ class TrainingPanel(QWidget):
         folder = self.ask_folder(self.folder_edit.text())
         if folder:
             self.folder_edit.setText(folder)
+            self._show_run_settings()
             self._show_status(self.controller.status.value)
+
+    def _show_run_settings(self) -> None:
+        """A folder holding a stopped run shows that run's persons, iterations, batch size
+        and checkpoint period, so that 'Resume run' continues it with its own settings unless
+        they are changed here."""
+        folder = self.folder_edit.text().strip()
+        if not folder or self.controller.active:
+            return
+        spins = {
+            "iterations": self.iterations_spin,
+            "batch_size": self.batch_spin,
+            "checkpoint_every": self.checkpoint_spin,
+        }
+        settings = resumable_settings(Path(folder).expanduser())
+        for name, spin in spins.items():
+            if name in settings:
+                spin.setValue(settings[name])
+        index = self.persons_box.findData(settings.get("persons"))
+        if index >= 0:
+            self.persons_box.setCurrentIndex(index)
+            self._show_pair_plot()
 
     # --- controller → panel -------------------------------------------------------------
 
