@@ -119,7 +119,7 @@ def can_resume(out_dir: str | Path) -> bool:
 RESUMED_SETTINGS = ("iterations", "batch_size", "checkpoint_every")  # the panel's own fields
 
 
-def _count(value) -> bool:
+def _is_count(value) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
@@ -134,9 +134,9 @@ def resumable_settings(out_dir: str | Path) -> dict[str, int]:
     except (ValueError, OSError):
         return {}
     training = info.get("training", {})
-    settings = {"persons": info["persons"]} if _count(info.get("persons")) else {}
+    settings = {"persons": info["persons"]} if _is_count(info.get("persons")) else {}
     if isinstance(training, dict):
-        settings.update({k: training[k] for k in RESUMED_SETTINGS if _count(training.get(k))})
+        settings.update({k: training[k] for k in RESUMED_SETTINGS if _is_count(training.get(k))})
     return settings
 
 
