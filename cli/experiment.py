@@ -13,8 +13,8 @@ those the trainings need (the data) first, the others (recognisers) in a job slo
 own beside the first trainings, whose evaluations wait for them. ``--rows`` picks rows and
 their order, ``--seeds`` the seeds (to plan runs that finish within a session). ``status``
 lists the runs; ``table`` rewrites the Markdown, JSON and figure from the finished
-evaluations only, and will not replace a table that lists more finished runs than it finds. Bad table files are one-line
-errors (exit 2) before anything is started or written.
+evaluations only, and will not replace a table that lists more finished runs than it
+finds. Bad table files are one-line errors (exit 2) before anything is started or written.
 
 Nothing here imports torch at module level; checking a table's flags builds the ``train``
 parser of `cli.commands` (which does).

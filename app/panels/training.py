@@ -701,8 +701,7 @@ class TrainingPanel(QWidget):
                 spin.setValue(settings[name])
         index = self.persons_box.findData(settings.get("persons"))
         if index >= 0:
-            self.persons_box.setCurrentIndex(index)
-            self._show_pair_plot()
+            self.persons_box.setCurrentIndex(index)  # `_update_switches` shows the pair plot
 
     # --- controller → panel -------------------------------------------------------------
 
