@@ -37,27 +37,28 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from core.atomic import write_text_atomic
-from core.experiments import (
+from core.experiments.run_folders import (
     LOCK_FILE,
-    TRAINING_STATE,
-    ExperimentConfigError,
-    Prerequisite,
-    Row,
-    TableConfig,
-    aggregate,
     archive_finished,
     archive_run,
     finished_costs,
     finished_evaluations,
-    load_table,
     lock_holder,
     record_cost,
     run_state,
     stamp_evaluation,
-    table_markdown,
     table_states,
     write_marker,
 )
+from core.experiments.table_file import (
+    ExperimentConfigError,
+    Prerequisite,
+    Row,
+    TableConfig,
+    load_table,
+)
+from core.experiments.tabulation import aggregate, table_markdown
+from core.run_folder import TRAINING_STATE
 
 ROOT = Path(__file__).resolve().parents[1]
 MAIN_COMMAND = (sys.executable, str(ROOT / "main.py"))

@@ -18,21 +18,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.experiments import (
-    ExperimentConfigError,
-    aggregate,
+from core.experiments.run_folders import (
     evaluation_stamp,
     finished_costs,
     finished_evaluations,
-    load_table,
     results_folder,
     run_costs,
     run_folder,
-    summarise,
-    table_markdown,
     table_states,
     write_marker,
 )
+from core.experiments.table_file import ExperimentConfigError, load_table
+from core.experiments.tabulation import aggregate, summarise, table_markdown
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -1,6 +1,6 @@
-"""A static figure of an experiment table (the JSON of `core.experiments.aggregate`): one
-panel per metric, one bar per row (mean over seeds, error bar: sample standard deviation),
-the real reference as a dashed line."""
+"""A static figure of an experiment table (the JSON of
+`core.experiments.tabulation.aggregate`): one panel per metric, one bar per row (mean over
+seeds, error bar: sample standard deviation), the real reference as a dashed line."""
 
 from __future__ import annotations
 
