@@ -44,6 +44,7 @@ from core.experiments.run_folders import (
     finished_costs,
     finished_evaluations,
     lock_holder,
+    logged_progress,
     record_cost,
     run_state,
     stamp_evaluation,
@@ -689,14 +690,34 @@ def cmd_status(args: argparse.Namespace) -> int:
         width = max(len(row.name) for row in config.rows)
         for state in states:
             progress = f"{state.iteration or 0}/{config.iterations}"
+            detail = state.detail
             if state.status == "done":
                 progress = f"{config.iterations}/{config.iterations}"
+            elif state.status == "running" and (logged := logged_progress(state.path)):
+                progress = f"{logged[0]}/{config.iterations}"
+                detail = _time_left(logged, config.iterations, state.iteration)
             elif not (state.path / TRAINING_STATE).exists():
                 progress = "-"
             line = f"{state.row:<{width}}  seed {state.seed:<3} {state.status:<9} {progress:<11}"
             where = state.path.relative_to(args.runs).as_posix()
-            print(f"{line} {where}" + (f"  {state.detail}" if state.detail else ""))
+            print(f"{line} {where}" + (f"  {detail}" if detail else ""))
     return 0
+
+
+def _time_left(logged: tuple[int, float | None], budget: int, checkpoint: int | None) -> str:
+    """ "checkpoint at K; about 1 h 40 min left at 4.7 s per iteration" for a running run."""
+    iteration, seconds = logged
+    saved = f"checkpoint at {checkpoint}" if checkpoint is not None else "no checkpoint yet"
+    if seconds is None or iteration >= budget:
+        return saved
+    minutes = round((budget - iteration) * seconds / 60)
+    if minutes == 0:
+        left = "under a minute"
+    elif minutes < 60:
+        left = f"about {minutes} min"
+    else:
+        left = f"about {minutes // 60} h {minutes % 60} min"
+    return f"{saved}; {left} left at {seconds:.1f} s per iteration (wall, training only)"
 
 
 def cmd_table(args: argparse.Namespace) -> int:

@@ -22,6 +22,7 @@ from core.experiments.run_folders import (
     evaluation_stamp,
     finished_costs,
     finished_evaluations,
+    logged_progress,
     results_folder,
     run_costs,
     run_folder,
@@ -236,6 +237,35 @@ def _finished_run(runs: Path, config, row, seed: int, report: dict) -> Path:
     stamped = {**report, "experiment": evaluation_stamp(config, row, seed)}
     (run / config.evaluation_file(row)).write_text(json.dumps(stamped))
     return run
+
+
+def test_status_shows_a_running_run_at_its_logged_iteration_with_the_time_left(tmp_path, capsys):
+    import main as entry
+
+    config = load_table(write_table(tmp_path))
+    runs = tmp_path / "runs"
+    row = config.rows[0]
+    run = run_folder(runs, config, row, 0)
+    run.mkdir(parents=True)
+    write_marker(config, row, 0, run)
+    (run / "training_state.safetensors").write_bytes(b"-")
+    (run / "model.json").write_text(json.dumps({"iteration": 1}))
+    logged = [{"iteration": 1, "total": 4, "seconds": 9.0}, {"iteration": 2, "seconds": 30.0},
+              {"iteration": 3, "total": 4, "seconds": 60.0}]  # fmt: skip
+    (run / "metrics.jsonl").write_text("".join(json.dumps(e) + "\n" for e in logged) + '{"itera')
+    assert logged_progress(run) == (3, 30.0)  # the torn line is skipped; median of 9, 30, 60
+    assert logged_progress(run, last=1) == (3, 60.0)
+    (run / "experiment.lock").write_text(f"{os.getppid()}\n")  # a live process holds it
+    assert entry.main(["experiment", "status", str(config.path), "--runs", str(runs)]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("small "))
+    assert "running   3/4" in line  # logged, ahead of the checkpoint
+    assert line.endswith("checkpoint at 1; under a minute left at 30.0 s per iteration "
+                         "(wall, training only)")  # fmt: skip
+    (run / "experiment.lock").unlink()  # stopped: the checkpoint is where it goes on
+    assert entry.main(["experiment", "status", str(config.path), "--runs", str(runs)]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("small "))
+    assert "partial   1/4" in line and "left" not in line
+    assert logged_progress(tmp_path) is None
 
 
 def test_markdown_of_finished_evaluations(tmp_path):

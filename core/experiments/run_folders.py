@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import statistics
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -79,6 +80,33 @@ def trained_iteration(run: Path) -> int | None:
         return None
     iteration = info.get("iteration")
     return iteration if isinstance(iteration, int) else None
+
+
+def logged_progress(run: Path, last: int = 10) -> tuple[int, float | None] | None:
+    """The latest iteration the training logged to ``metrics.jsonl`` (ahead of the last
+    checkpoint while it runs) and the median wall seconds of one iteration over its
+    ``last`` logged iterations (None when none is timed); None without a logged iteration."""
+    try:
+        lines = (run / METRICS_FILE).read_text(encoding="utf-8").splitlines()
+    except OSError:
+        return None
+    iteration, seconds = None, []
+    for line in reversed(lines):
+        try:
+            entry = json.loads(line)
+        except ValueError:
+            continue  # a torn last line
+        if not isinstance(entry, dict) or not isinstance(entry.get("iteration"), int):
+            continue
+        if iteration is None:
+            iteration = entry["iteration"]
+        if isinstance(entry.get("seconds"), (int, float)) and entry["seconds"] > 0:
+            seconds.append(float(entry["seconds"]))
+        if len(seconds) == last:
+            break
+    if iteration is None:
+        return None
+    return iteration, statistics.median(seconds) if seconds else None
 
 
 def record_cost(run: Path, argv: list[str], wall_s: float, cpu_s: float | None, code: int,
