@@ -436,11 +436,15 @@ def test_cli_train_recognizer_writes_the_default_named_files(monkeypatch, split,
     small_test = type(split[1])(**{**split[1].__dict__})
     small_test.clips, small_test.labels = split[1].clips[::6], split[1].labels[::6]  # 1 per class
     monkeypatch.setattr(eval_cli, "_real_datasets", lambda data, persons: (split[0], small_test))
-    args = _parse(["train-recognizer", "--persons", "1", "--epochs", "0", "--out", str(tmp_path)])
+    # one small batch-norm recalibration batch: the full-width network is slow on a CPU
+    args = _parse(["train-recognizer", "--persons", "1", "--epochs", "0", "--batch", "4",
+                   "--bn-recalibration-batches", "1", "--out", str(tmp_path)])  # fmt: skip
     assert run_subcommand(args) == 0
     assert "test accuracy" in capsys.readouterr().out
     loaded = load_recognizer(tmp_path / "recognizer_synthetic_1p.safetensors")
     assert loaded.config.widths == STANDARD_WIDTHS and loaded.info["training"]["epochs"] == 0
+    assert loaded.info["training"]["bn_recalibration_batches"] == 1
+    assert loaded.info["training"]["batch_size"] == 4
     args = _parse(["train-recognizer", "--data", "ntu", "--out", str(tmp_path)])
     monkeypatch.undo()
     assert run_subcommand(args) == 2
@@ -521,8 +525,9 @@ def test_training_on_a_cache_describes_its_arrays_by_shape(tmp_path):
 
 def test_bf16_training_learns_and_is_recorded(split, tmp_path):
     train, test = split
+    # four epochs, not the fixture's six: bf16 is emulated, and slow, on CPUs without it
     config = RecognitionConfig(
-        epochs=6, iterations_per_epoch=8, milestones=(5,), dropout=0.0, seed=0, bf16=True, **TINY
+        epochs=4, iterations_per_epoch=8, milestones=(3,), dropout=0.0, seed=0, bf16=True, **TINY
     )
     report = train_recognizer(train, test, tmp_path, config)
     losses = [e["loss"] for e in report["log"]]
