@@ -392,6 +392,9 @@ def _one_line_error(parser: argparse.ArgumentParser):
 def run_subcommand(args: argparse.Namespace) -> int:
     try:
         return args.func(args)
+    except BrokenPipeError:  # the reader of the output left early (`... | head`): no message
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nor at exit
+        return 1
     except (UsageError, ValueError, OSError) as exc:  # CheckpointError, MotionFileError...
         print(f"error: {exc}", file=sys.stderr)
         return USAGE_ERROR

@@ -679,6 +679,12 @@ def cmd_status(args: argparse.Namespace) -> int:
         summary = ", ".join(f"{n} {status}" for status, n in sorted(counts.items()))
         print(f"{config.name}: {len(states)} runs ({summary}); budget {config.iterations} "
               f"iterations; runs under {args.runs}")  # fmt: skip
+        written = (DEFAULT_TABLES / config.name).with_suffix(".json")
+        listed, done = _finished_runs_listed(written), counts.get("done", 0)
+        if listed > done:
+            print(f"note: {written} lists {listed} finished runs, {done} of them found here "
+                  "(the others' reports are in neither the run folders nor the results): "
+                  "`run` trains those again, and `table` keeps that file unless --force")  # fmt: skip
         for prerequisite in config.prerequisites:
             if Path(prerequisite.output).exists():
                 made = "present"

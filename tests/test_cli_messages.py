@@ -141,3 +141,14 @@ def test_reset_settings_clears_the_users_settings(tmp_path) -> None:
     assert (result.returncode, result.stderr) == (0, "")
     assert result.stdout == f"settings reset: {ini}\n"
     assert "source" not in ini.read_text()
+
+
+def test_a_reader_that_leaves_early_gets_no_error_message():
+    read, write = os.pipe()
+    os.close(read)  # like `main.py experiment status ... | head -1` once head has left
+    command = [sys.executable, str(ROOT / "main.py"), "experiment", "status",
+               "experiments/table4_synthetic.toml", "experiments/table5_group.toml"]  # fmt: skip
+    result = subprocess.run(command, cwd=ROOT, stdout=write, stderr=subprocess.PIPE,
+                            text=True, timeout=120)  # fmt: skip
+    os.close(write)
+    assert (result.returncode, result.stderr) == (1, "")

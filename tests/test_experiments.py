@@ -239,7 +239,9 @@ def _finished_run(runs: Path, config, row, seed: int, report: dict) -> Path:
     return run
 
 
-def test_status_shows_a_running_run_at_its_logged_iteration_with_the_time_left(tmp_path, capsys):
+def test_status_shows_a_running_run_at_its_logged_iteration_with_the_time_left(
+    tmp_path, capsys, monkeypatch
+):
     import main as entry
 
     config = load_table(write_table(tmp_path))
@@ -266,6 +268,14 @@ def test_status_shows_a_running_run_at_its_logged_iteration_with_the_time_left(t
     line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("small "))
     assert "partial   1/4" in line and "left" not in line
     assert logged_progress(tmp_path) is None
+    # a table file written from runs this machine no longer has
+    written = tmp_path / "docs" / "tables" / "tiny.json"
+    written.parent.mkdir(parents=True)
+    written.write_text(json.dumps({"rows": [{"seeds": [0, 1]}, {"seeds": [0]}]}))
+    monkeypatch.chdir(tmp_path)
+    assert entry.main(["experiment", "status", str(config.path), "--runs", str(runs)]) == 0
+    assert (f"note: {Path('docs/tables/tiny.json')} lists 3 finished runs, 0 of them found "
+            "here") in capsys.readouterr().out  # fmt: skip
 
 
 def test_markdown_of_finished_evaluations(tmp_path):
