@@ -711,7 +711,8 @@ def cmd_status(args: argparse.Namespace) -> int:
 
 
 def _time_left(logged: tuple[int, float | None], budget: int, checkpoint: int | None) -> str:
-    """ "checkpoint at K; about 1 h 40 min left at 4.7 s per iteration" for a running run."""
+    """A running run's detail: its last checkpoint and, at its logged rate, the time left
+    ("checkpoint at 250; about 1 h 40 min left at 4.7 s per iteration ...")."""
     iteration, seconds = logged
     saved = f"checkpoint at {checkpoint}" if checkpoint is not None else "no checkpoint yet"
     if seconds is None or iteration >= budget:
