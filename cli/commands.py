@@ -391,7 +391,9 @@ def _one_line_error(parser: argparse.ArgumentParser):
 
 def run_subcommand(args: argparse.Namespace) -> int:
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()  # where buffered output meets a reader that has left
+        return code
     except BrokenPipeError:  # the reader of the output left early (`... | head`): no message
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nor at exit
         return 1

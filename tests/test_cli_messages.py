@@ -143,12 +143,15 @@ def test_reset_settings_clears_the_users_settings(tmp_path) -> None:
     assert "source" not in ini.read_text()
 
 
-def test_a_reader_that_leaves_early_gets_no_error_message():
+@pytest.mark.parametrize("unbuffered", ["1", ""])  # the write, or the flush at the end, fails
+def test_a_reader_that_leaves_early_gets_no_error_message(unbuffered):
     read, write = os.pipe()
     os.close(read)  # like `main.py experiment status ... | head -1` once head has left
     command = [sys.executable, str(ROOT / "main.py"), "experiment", "status",
                "experiments/table4_synthetic.toml", "experiments/table5_group.toml"]  # fmt: skip
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    env.update({"PYTHONUNBUFFERED": unbuffered} if unbuffered else {})
     result = subprocess.run(command, cwd=ROOT, stdout=write, stderr=subprocess.PIPE,
-                            text=True, timeout=120)  # fmt: skip
+                            text=True, timeout=120, env=env)  # fmt: skip
     os.close(write)
     assert (result.returncode, result.stderr) == (1, "")
