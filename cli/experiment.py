@@ -28,6 +28,7 @@ import json
 import os
 import shlex
 import signal
+import statistics
 import subprocess
 import sys
 import threading
@@ -689,7 +690,10 @@ def cmd_status(args: argparse.Namespace) -> int:
             if Path(prerequisite.output).exists():
                 made = "present"
             elif "--resume" in _resuming(prerequisite)[len(prerequisite.argv) :]:
-                made = "missing, its training unfinished (run resumes it first)"
+                made = (
+                    f"missing, its training unfinished{_recogniser_progress(prerequisite)} "
+                    "(run resumes it first)"
+                )
             else:
                 made = "missing (run makes it first)"
             print(f"prerequisite {prerequisite.output}: {made}")
@@ -717,14 +721,38 @@ def _time_left(logged: tuple[int, float | None], budget: int, checkpoint: int | 
     saved = f"checkpoint at {checkpoint}" if checkpoint is not None else "no checkpoint yet"
     if seconds is None or iteration >= budget:
         return saved
-    minutes = round((budget - iteration) * seconds / 60)
-    if minutes == 0:
-        left = "under a minute"
-    elif minutes < 60:
-        left = f"about {minutes} min"
-    else:
-        left = f"about {minutes // 60} h {minutes % 60} min"
+    left = _about((budget - iteration) * seconds)
     return f"{saved}; {left} left at {seconds:.1f} s per iteration (wall, training only)"
+
+
+def _recogniser_progress(prerequisite: Prerequisite) -> str:
+    """What an unfinished recogniser training's state says (" at epoch 7 of 80; about 2 h
+    21 min left at 110 s per epoch"), or why it cannot be read."""
+    from core.checkpoint import CheckpointError
+    from core.recognition import training_progress
+
+    try:
+        progress = training_progress(prerequisite.output)
+    except CheckpointError as exc:
+        return f", its state unreadable ({exc})"
+    if progress is None:
+        return ""
+    done, epochs, seconds = progress
+    where = f" at epoch {done} of {epochs}"
+    if not seconds or done >= epochs:
+        return where
+    per_epoch = statistics.median(seconds[-10:])
+    return f"{where}; {_about((epochs - done) * per_epoch)} left at {per_epoch:.0f} s per epoch"
+
+
+def _about(seconds: float) -> str:
+    """A duration to the minute: "under a minute", "about 40 min", "about 1 h 40 min"."""
+    minutes = round(seconds / 60)
+    if minutes == 0:
+        return "under a minute"
+    if minutes < 60:
+        return f"about {minutes} min"
+    return f"about {minutes // 60} h {minutes % 60} min"
 
 
 def cmd_table(args: argparse.Namespace) -> int:

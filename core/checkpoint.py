@@ -56,12 +56,22 @@ def save_tensors(path: str | os.PathLike, tensors: dict[str, torch.Tensor], meta
 
 
 def load_tensors(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], dict]:
+    """The file's tensors and its ``meta`` (`save_tensors`), checked."""
+    meta = load_meta(path)
+    try:
+        tensors = load_file(str(path))
+    except (SafetensorError, OSError, ValueError, OverflowError) as exc:
+        raise CheckpointError(f"{path}: not a readable safetensors checkpoint ({exc})") from None
+    return tensors, meta
+
+
+def load_meta(path: str | os.PathLike) -> dict:
+    """The ``meta`` that `save_tensors` wrote, without reading the tensors."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: checkpoint file not found")
     _check_header(path)
     try:
-        tensors = load_file(str(path))
         from safetensors import safe_open
 
         with safe_open(str(path), framework="pt") as f:
@@ -73,7 +83,7 @@ def load_tensors(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], dict
         raise CheckpointError(
             f"{path}: header metadata is {type(meta).__name__}, expected an object"
         )
-    return tensors, meta
+    return meta
 
 
 def _check_header(path: Path) -> None:

@@ -47,6 +47,7 @@ from core.atomic import stale_temporaries, write_text_atomic
 from core.checkpoint import (
     CheckpointError,
     flatten_state,
+    load_meta,
     load_tensors,
     load_training_state,
     one_line,
@@ -380,6 +381,25 @@ def recognizer_state_path(path: str | os.PathLike) -> Path:
     its state: ``NAME.training_state.safetensors`` beside it, removed once ``path`` is written."""
     path = Path(path)
     return path.with_name(f"{path.stem}.training_state.safetensors")
+
+
+def training_progress(path: str | os.PathLike) -> tuple[int, int, list[float]] | None:
+    """How far the unfinished training of the recogniser ``path`` got, from its state file's
+    header alone: (epochs done, epochs in all, each done epoch's wall seconds); None when
+    there is no state file. Raises `CheckpointError` for a state file that is not one."""
+    state = recognizer_state_path(path)
+    if not state.exists():
+        return None
+    meta = load_meta(state)
+    saved = meta.get("recognizer_training")
+    log = saved.get("log") if isinstance(saved, dict) else None
+    config = saved.get("config") if isinstance(saved, dict) else None
+    epochs = config.get("epochs") if isinstance(config, dict) else None
+    if not isinstance(log, list) or not isinstance(epochs, int) or isinstance(epochs, bool):
+        raise CheckpointError(f"{state}: not the training state of a recogniser")
+    seconds = [e["seconds"] for e in log if isinstance(e, dict)
+               and isinstance(e.get("seconds"), int | float)]  # fmt: skip
+    return len(log), epochs, seconds
 
 
 def train_recognizer(

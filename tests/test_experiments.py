@@ -682,7 +682,24 @@ def test_prerequisites_are_made_once_before_any_run(tmp_path, fake_main, monkeyp
     assert entry.main(["experiment", "status", str(config.path), "--runs", str(runs),
                        "--results", str(tmp_path / "results")]) == 0  # fmt: skip
     assert (f"prerequisite {tmp_path / 'made' / 'rec.safetensors'}: missing, its training "
-            "unfinished (run resumes it first)") in capsys.readouterr().out  # fmt: skip
+            "unfinished, its state unreadable (") in capsys.readouterr().out  # fmt: skip
+    # a real state's header: epochs done and, at the median of the last 10 epochs, the rest
+    import torch
+
+    from core.checkpoint import save_tensors
+
+    state = tmp_path / "made" / "rec.training_state.safetensors"
+    seconds = [300.0, *[100.0 + 2 * k for k in range(11)]]  # median of the last 10: 111
+    log_entries = [{"epoch": k, "seconds": s} for k, s in enumerate(seconds)]
+    save_tensors(state, {"w": torch.zeros(1)}, {"iteration": 12, "layout": {},
+                 "recognizer_training": {"config": {"epochs": 80}, "log": log_entries}})  # fmt: skip
+    assert entry.main(["experiment", "status", str(config.path), "--runs", str(runs),
+                       "--results", str(tmp_path / "results")]) == 0  # fmt: skip
+    left = round((80 - 12) * 111 / 60)  # 126 min
+    assert (f"rec.safetensors: missing, its training unfinished at epoch 12 of 80; about "
+            f"{left // 60} h {left % 60} min left at 111 s per epoch (run resumes it first)"
+            ) in capsys.readouterr().out  # fmt: skip
+    state.write_bytes(b"-")
     _runner(config, runs, main).run()
     call, _ = calls()
     assert call[0] == "train-recognizer" and call[-1] == "--resume"
