@@ -28,7 +28,6 @@ import json
 import os
 import shlex
 import signal
-import statistics
 import subprocess
 import sys
 import threading
@@ -737,11 +736,10 @@ def _recogniser_progress(prerequisite: Prerequisite) -> str:
         return f", its state unreadable ({exc})"
     if progress is None:
         return ""
-    done, epochs, seconds = progress
+    done, epochs, per_epoch = progress
     where = f" at epoch {done} of {epochs}"
-    if not seconds or done >= epochs:
+    if per_epoch is None or done >= epochs:
         return where
-    per_epoch = statistics.median(seconds[-10:])
     return f"{where}; {_about((epochs - done) * per_epoch)} left at {per_epoch:.0f} s per epoch"
 
 

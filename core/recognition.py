@@ -33,6 +33,7 @@ import json
 import math
 import os
 import re
+import statistics
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -383,10 +384,11 @@ def recognizer_state_path(path: str | os.PathLike) -> Path:
     return path.with_name(f"{path.stem}.training_state.safetensors")
 
 
-def training_progress(path: str | os.PathLike) -> tuple[int, int, list[float]] | None:
+def training_progress(path: str | os.PathLike) -> tuple[int, int, float | None] | None:
     """How far the unfinished training of the recogniser ``path`` got, from its state file's
-    header alone: (epochs done, epochs in all, each done epoch's wall seconds); None when
-    there is no state file. Raises `CheckpointError` for a state file that is not one."""
+    header alone: (epochs done, epochs in all, median wall seconds of the last 10 epochs or
+    None); None when there is no state file. Raises `CheckpointError` for a state file that
+    is not one."""
     state = recognizer_state_path(path)
     if not state.exists():
         return None
@@ -397,9 +399,9 @@ def training_progress(path: str | os.PathLike) -> tuple[int, int, list[float]] |
     epochs = config.get("epochs") if isinstance(config, dict) else None
     if not isinstance(log, list) or not isinstance(epochs, int) or isinstance(epochs, bool):
         raise CheckpointError(f"{state}: not the training state of a recogniser")
-    seconds = [e["seconds"] for e in log if isinstance(e, dict)
+    seconds = [e["seconds"] for e in log[-10:] if isinstance(e, dict)
                and isinstance(e.get("seconds"), int | float)]  # fmt: skip
-    return len(log), epochs, seconds
+    return len(log), epochs, statistics.median(seconds) if seconds else None
 
 
 def train_recognizer(
