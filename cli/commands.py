@@ -59,7 +59,15 @@ def _fields(kinds: str, name: str | None) -> dict[str, str | None]:
 
 # the choices of the ablation switches (core.models.discriminator.POOLINGS and
 # core.models.generator.TOKENS; spelled out here so that --help imports no model code)
-DISCRIMINATOR_POOLINGS = ("concat", "avg", "max", "attention")
+DISCRIMINATOR_POOLINGS = (
+    "concat",
+    "avg",
+    "max",
+    "attention",
+    "concat+avg",
+    "concat+max",
+    "concat+attention",
+)
 GENERATOR_TOKENS = ("vector", "graphconv")
 
 # Grouped in --help by the kinds that take them, in this order.
@@ -90,7 +98,9 @@ MODEL_FLAGS = (
         _fields("actformer csgn", None),
         "the discriminator sees the persons concatenated (concat), or each person alone "
         "with shared weights, their features pooled by avg, max or attention (Table 4 "
-        "(5)-(7)); needs --persons > 1",
+        "(5)-(7)), or both: concat+avg|max|attention adds such a per-person network to the "
+        "concatenating one, their scores summed (this lab's; docs/training.md); needs "
+        "--persons > 1",
         choices=DISCRIMINATOR_POOLINGS,
     ),
     ModelFlag(

@@ -117,6 +117,39 @@ def test_a_pooled_discriminator_changes_only_its_input_layer_and_the_pooling(poo
     assert variant["layers.0.filters.parametrizations.weight.original"][1] == 5 * 2 * 3
 
 
+@pytest.mark.parametrize("branch", ["max", "attention"])
+def test_a_person_branch_adds_a_pooled_network_whose_score_adds_to_the_concatenating_one(branch):
+    def d(pooling: str, persons: int = 3):
+        torch.manual_seed(0)
+        cfg = DiscriminatorConfig(3, 25, NTU25.bones, persons=persons, widths=(8, 8, 8, 8, 16),
+                                  use_spectral_norm=False, pooling=pooling)  # fmt: skip
+        return GraphDiscriminator(cfg).double()
+
+    both, concat, pooled = d(f"concat+{branch}"), d("concat"), d(branch)
+    own = {k: v for k, v in both.state_dict().items() if not k.startswith("person_branch.")}
+    added = {k.removeprefix("person_branch."): v for k, v in both.state_dict().items()
+             if k.startswith("person_branch.")}  # fmt: skip
+    # the concatenating network unchanged, the branch exactly a pooled discriminator
+    params = shapes(both)
+    branch = "person_branch."
+    assert shapes(concat) == {k: v for k, v in params.items() if not k.startswith(branch)}
+    assert shapes(pooled) == {
+        k[len(branch) :]: v for k, v in params.items() if k.startswith(branch)
+    }
+    concat.load_state_dict(own)
+    pooled.load_state_dict(added)
+    x = torch.randn(4, 3, 16, 25, 3, dtype=torch.float64)
+    labels = torch.tensor([0, 1, 2, 1])
+    torch.testing.assert_close(both(x, labels), concat(x, labels) + pooled(x, labels),
+                               rtol=0, atol=1e-12)  # fmt: skip
+    # the branch sees each person alone: permuting persons moves only the concatenating score
+    order = [2, 0, 1]
+    torch.testing.assert_close(pooled(x[:, order], labels), pooled(x, labels), rtol=0, atol=1e-9)
+    assert not torch.allclose(both(x[:, order], labels), both(x, labels))
+    with pytest.raises(ValueError, match="pooling must be one of"):
+        DiscriminatorConfig(3, 25, NTU25.bones, persons=2, pooling="max+concat")
+
+
 # --- the shared latent, the pooled discriminators' invariance --------------------------
 
 
@@ -154,7 +187,7 @@ def test_pooled_discriminators_are_invariant_to_the_order_of_persons(pooling):
     scores = d(x, labels)
     for order in ([1, 0, 2], [2, 1, 0], [1, 2, 0]):
         permuted = d(x[:, order], labels)
-        if pooling == "concat":  # the paper's D: not invariant (persons are augmented)
+        if pooling.startswith("concat"):  # the paper's D: not invariant (persons augmented)
             assert not torch.allclose(scores, permuted)
         elif pooling == "max":
             assert torch.equal(scores, permuted)
@@ -162,7 +195,7 @@ def test_pooled_discriminators_are_invariant_to_the_order_of_persons(pooling):
             torch.testing.assert_close(permuted, scores, rtol=0, atol=1e-9)
 
 
-@pytest.mark.parametrize("pooling", ["attention"])
+@pytest.mark.parametrize("pooling", ["attention", "concat+attention"])
 def test_fast_pooled_discriminator_matches_the_reference_with_second_derivatives(pooling):
     torch.manual_seed(0)
     cfg = DiscriminatorConfig(3, 25, NTU25.bones, persons=2, widths=(8, 8, 8, 8, 16),
@@ -204,6 +237,7 @@ SWITCHED_RUNS = {
     "graphconv-max": (2, {"tokens": "graphconv"}, {"discriminator_pooling": "max"}),
     "avg": (2, {}, {"discriminator_pooling": "avg"}),
     "attention-wgan-gp": (2, {}, {"discriminator_pooling": "attention", "loss": "wgan-gp"}),
+    "concat+max": (2, {}, {"discriminator_pooling": "concat+max"}),
     "sinusoidal-gaussian": (1, {"positional_encoding": "sinusoidal"}, {"prior": "gaussian"}),
     "independent-unshared": (2, {"positional_encoding": "independent", "shared_latent": False}, {}),
     "concat": (2, {"interaction": "concat"}, {}),
@@ -273,7 +307,8 @@ def test_train_help_lists_every_switch(capsys):
     for switch in ("--prior {gp,gaussian}", "--generator-tokens {vector,graphconv}",
                    "--positional-encoding {factored,independent,sinusoidal}",
                    "--interaction {iformer,concat}", "--unshared-latent",
-                   "--discriminator-pooling {concat,avg,max,attention}",
+                   "--discriminator-pooling {concat,avg,max,attention,concat+avg,concat+max,"
+                   "concat+attention}",
                    "--model {actformer,action2motion,actor,csgn}"):  # fmt: skip
         assert switch in text
     assert commands.DISCRIMINATOR_POOLINGS == POOLINGS
@@ -293,6 +328,10 @@ def _run(argv: list, capsys) -> tuple[int, str]:
     [
         (["--unshared-latent"], ("--unshared-latent", "--persons 1")),
         (["--discriminator-pooling", "max"], ("--discriminator-pooling max", "--persons 1")),
+        (
+            ["--discriminator-pooling", "concat+attention"],
+            ("--discriminator-pooling concat+attention", "--persons 1"),
+        ),
         (["--interaction", "concat"], ("--interaction concat", "--persons 1")),
         (["--positional-encoding", "independent"], ("--positional-encoding", "--persons 1")),
         (

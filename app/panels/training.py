@@ -124,10 +124,10 @@ SWITCHES = (
            "concat: persons concatenated in one token, no I-Former, Table 5 (2)"),
     Switch("shared_latent", "Shared latent z", (True, False), ("actformer",), True, True,
            "off: one latent sequence per person, Table 5 (1)"),
-    Switch("discriminator_pooling", "Discriminator", ("concat", "avg", "max", "attention"),
-           GAN_KINDS, False, True,
+    Switch("discriminator_pooling", "Discriminator", ("concat", "avg", "max", "attention",
+           "concat+avg", "concat+max", "concat+attention"), GAN_KINDS, False, True,
            "avg / max / attention: one per-person discriminator, features pooled, Table 4 "
-           "(5)-(7)"),
+           "(5)-(7); concat+…: the concatenating one plus such a per-person one (this lab's)"),
 )  # fmt: skip
 
 

@@ -11,12 +11,19 @@ partition adjacencies, pooling onto a coarser graph where the pyramid says so
 (5)–(7): the same graph network runs on each person alone (weights shared), and the
 persons' features are aggregated by a symmetric function (`PersonPooling`: mean, max, or
 one self-attention layer then the mean) before the projection head.
+
+``pooling`` ``"concat+avg"``, ``"concat+max"`` or ``"concat+attention"`` (this lab's, not the
+paper's) keeps the paper's concatenating network and adds a second one of its own weights
+that sees each person alone, pooled as named (`GraphDiscriminator.person_branch`); the score
+is the sum of the two. The first judges how the persons move together, the second each
+person's own motion, which the concatenating one judges less well as persons are added
+(``docs/training.md``, "Three persons").
 Faster computations of the same map, chosen by name: `core.models.kernels`.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -29,8 +36,18 @@ from torch.nn.utils.parametrizations import spectral_norm
 from core.skeleton import adjacency_from_edges, coarsening_pyramid, hop_partitions
 
 FilterNorm = Literal["stack", "per-joint"]
-Pooling = Literal["concat", "avg", "max", "attention"]
-POOLINGS: tuple[Pooling, ...] = ("concat", "avg", "max", "attention")
+Pooling = Literal[
+    "concat", "avg", "max", "attention", "concat+avg", "concat+max", "concat+attention"
+]
+POOLINGS: tuple[Pooling, ...] = (
+    "concat",
+    "avg",
+    "max",
+    "attention",
+    "concat+avg",
+    "concat+max",
+    "concat+attention",
+)
 
 SLOPE = 0.2  # negative slope of every layer's leaky ReLU
 
@@ -48,7 +65,8 @@ class DiscriminatorConfig:
 
     ``pooling``: ``"concat"`` (the paper's discriminator) sees all persons concatenated on
     the channels; ``"avg"``, ``"max"`` and ``"attention"`` (Table 4 (5)–(7)) run the network
-    on each person and pool their features, invariant to the persons' order.
+    on each person and pool their features, invariant to the persons' order;
+    ``"concat+<pooling>"`` adds such a per-person network to the concatenating one.
     """
 
     num_classes: int
@@ -74,9 +92,19 @@ class DiscriminatorConfig:
             raise ValueError(f"pooling must be one of {', '.join(POOLINGS)}, got {self.pooling!r}")
 
     @property
+    def own_pooling(self) -> Pooling:
+        """How the network itself treats the persons: the part of ``pooling`` before "+"."""
+        return self.pooling.partition("+")[0]  # type: ignore[return-value]
+
+    @property
+    def person_branch(self) -> Pooling | None:
+        """The pooling of the added per-person network (after "+"), or None."""
+        return self.pooling.partition("+")[2] or None  # type: ignore[return-value]
+
+    @property
     def input_persons(self) -> int:
         """Persons the graph network sees at once: all (concat), else one."""
-        return self.persons if self.pooling == "concat" else 1
+        return self.persons if self.own_pooling == "concat" else 1
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -246,15 +274,18 @@ class GraphDiscriminator(nn.Module):
         # columns (vertex, channel, tap)
         self.final = _maybe_sn(_Weight(w[4], self.coarse_vertices * w[3] * 4), sn)
         self.final_bias = nn.Parameter(torch.zeros(w[4]))
-        if cfg.pooling != "concat":
-            self.pooling = PersonPooling(cfg.pooling, w[4], sn)
+        if cfg.own_pooling != "concat":
+            self.pooling = PersonPooling(cfg.own_pooling, w[4], sn)
         self.score = _maybe_sn(nn.Linear(w[4], 1), sn)
         self.class_embedding = _maybe_sn(nn.Embedding(cfg.num_classes, w[4]), sn)
+        self.person_branch: GraphDiscriminator | None = None
+        if cfg.person_branch is not None:
+            self.person_branch = GraphDiscriminator(replace(cfg, pooling=cfg.person_branch))
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
         """``(N, P, T, V, C)`` → time-pooled ``(N, widths[-1])`` features: of all persons
         concatenated, or pooled over each person's own (``pooling``)."""
-        if self.cfg.pooling == "concat":
+        if self.cfg.own_pooling == "concat":
             return self.graph_features(x)
         n, p = x.shape[:2]
         h = self.graph_features(x.reshape(n * p, 1, *x.shape[2:]))  # (N·P, F)
@@ -273,4 +304,7 @@ class GraphDiscriminator(nn.Module):
 
     def forward(self, x: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
         h = self.features(x)
-        return self.score(h).squeeze(-1) + (self.class_embedding(labels) * h).sum(-1)
+        scores = self.score(h).squeeze(-1) + (self.class_embedding(labels) * h).sum(-1)
+        if self.person_branch is not None:
+            scores = scores + self.person_branch(x, labels)
+        return scores
