@@ -59,15 +59,8 @@ def _fields(kinds: str, name: str | None) -> dict[str, str | None]:
 
 # the choices of the ablation switches (core.models.discriminator.POOLINGS and
 # core.models.generator.TOKENS; spelled out here so that --help imports no model code)
-DISCRIMINATOR_POOLINGS = (
-    "concat",
-    "avg",
-    "max",
-    "attention",
-    "concat+avg",
-    "concat+max",
-    "concat+attention",
-)
+_PERSON_POOLINGS = ("avg", "max", "attention")
+DISCRIMINATOR_POOLINGS = ("concat", *_PERSON_POOLINGS, *(f"concat+{p}" for p in _PERSON_POOLINGS))
 GENERATOR_TOKENS = ("vector", "graphconv")
 
 # Grouped in --help by the kinds that take them, in this order.

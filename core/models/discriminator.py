@@ -36,18 +36,13 @@ from torch.nn.utils.parametrizations import spectral_norm
 from core.skeleton import adjacency_from_edges, coarsening_pyramid, hop_partitions
 
 FilterNorm = Literal["stack", "per-joint"]
+PoolingOverPersons = Literal["avg", "max", "attention"]
+PERSON_POOLINGS: tuple[str, ...] = ("avg", "max", "attention")
+# the paper's "concat", a per-person network alone, or "concat+" one: both, scores summed
 Pooling = Literal[
     "concat", "avg", "max", "attention", "concat+avg", "concat+max", "concat+attention"
 ]
-POOLINGS: tuple[Pooling, ...] = (
-    "concat",
-    "avg",
-    "max",
-    "attention",
-    "concat+avg",
-    "concat+max",
-    "concat+attention",
-)
+POOLINGS: tuple[str, ...] = ("concat", *PERSON_POOLINGS, *(f"concat+{p}" for p in PERSON_POOLINGS))
 
 SLOPE = 0.2  # negative slope of every layer's leaky ReLU
 
@@ -228,7 +223,7 @@ class PersonPooling(nn.Module):
     (spectral-normed) linear q, k, v, then the mean.
     """
 
-    def __init__(self, kind: Pooling, features: int, sn: bool) -> None:
+    def __init__(self, kind: PoolingOverPersons, features: int, sn: bool) -> None:
         super().__init__()
         self.kind = kind
         if kind == "attention":
