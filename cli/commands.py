@@ -62,6 +62,7 @@ def _fields(kinds: str, name: str | None) -> dict[str, str | None]:
 _PERSON_POOLINGS = ("avg", "max", "attention")
 DISCRIMINATOR_POOLINGS = ("concat", *_PERSON_POOLINGS, *(f"concat+{p}" for p in _PERSON_POOLINGS))
 GENERATOR_TOKENS = ("vector", "graphconv")
+TWO_VIEW_LOSSES = ("joint", "separate")  # core.training.TWO_VIEW_LOSSES
 
 # Grouped in --help by the kinds that take them, in this order.
 MODEL_FLAGS = (
@@ -95,6 +96,14 @@ MODEL_FLAGS = (
         "concatenating one, their scores summed (this lab's; docs/training.md); needs "
         "--persons > 1",
         choices=DISCRIMINATOR_POOLINGS,
+    ),
+    ModelFlag(
+        "--two-view-loss",
+        _fields("actformer csgn", None),
+        "with --discriminator-pooling concat+…: one hinge on the two networks' summed score "
+        "(joint), or each network its own hinge, the losses summed (separate; this lab's, "
+        "docs/training.md)",
+        choices=TWO_VIEW_LOSSES,
     ),
     ModelFlag(
         "--positional-encoding",
@@ -174,6 +183,7 @@ TRAINING_DEFAULTS = {
     "prior": "gp",
     "d_filter_norm": "per-joint",
     "discriminator_pooling": "concat",
+    "two_view_loss": "joint",
 }
 
 
@@ -263,6 +273,13 @@ def check_ablation_flags(model: dict, training: dict, persons: int) -> None:
         raise UsageError(
             "--unshared-latent contradicts --interaction concat: concatenated persons share one "
             "token stream, hence one latent"
+        )
+    pooling = training.get("discriminator_pooling", "concat")
+    if training.get("two_view_loss", "joint") != "joint" and "+" not in pooling:
+        raise UsageError(
+            f"--two-view-loss {training['two_view_loss']} needs a two-view discriminator "
+            f"(--discriminator-pooling concat+avg|concat+max|concat+attention), not "
+            f"--discriminator-pooling {pooling}"
         )
     if training.get("prior") == "gaussian" and training.get("single_length_scale") is not None:
         raise UsageError(
@@ -521,7 +538,13 @@ def _training_config(args: argparse.Namespace, kind, saved: dict, training_field
     published = kind.training
     ablations = {
         name: training_fields.get(name, saved.get(name, TRAINING_DEFAULTS.get(name)))
-        for name in ("loss", "prior", "single_length_scale", "discriminator_pooling")
+        for name in (
+            "loss",
+            "prior",
+            "single_length_scale",
+            "discriminator_pooling",
+            "two_view_loss",
+        )
     }
     return TrainingConfig.for_model(
         kind.name,
@@ -682,7 +705,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.d_warmup and kind.family != "gan":
         raise UsageError(f"--d-warmup: model {kind.name} has no discriminator")
     model_fields, training_fields = model_flags_given(args, kind.name)
-    check_ablation_flags(model_fields, training_fields, _run_persons(info, args.persons))
+    # a resumed run's pooling stands unless given again
+    pooling = info.get("training", {}).get("discriminator_pooling") if info else None
+    check_ablation_flags(
+        model_fields,
+        {**({"discriminator_pooling": pooling} if pooling else {}), **training_fields},
+        _run_persons(info, args.persons),
+    )
     distributed = int(os.environ.get("WORLD_SIZE", "1")) > 1
     if distributed:
         backend = "nccl" if torch.cuda.is_available() and args.device != "cpu" else "gloo"

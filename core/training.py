@@ -61,6 +61,7 @@ from core.warm_start import initial_weights
 LossKind = Literal["hinge", "wgan-gp"]
 BEST = "best"  # the run folder's sub-folder for the best-scoring sampling weights
 KEEP_BEST = ("fid_w", "accuracy", "fid_a")  # fid_a: several persons only
+TWO_VIEW_LOSSES = ("joint", "separate")
 # keep-best passes over weights whose closest two persons are this much closer than the
 # validation split's (median ratio; near 0: one person drawn twice, which recogniser scores
 # do not see) while any score has kept them apart
@@ -115,6 +116,9 @@ class TrainingConfig:
     # D sees the persons concatenated ("concat"), or each alone, pooled: "avg", "max",
     # "attention" (the permutation-invariant ablations of Table 4; DiscriminatorConfig)
     discriminator_pooling: str = "concat"
+    # with a two-view D ("concat+…"): one hinge on the summed score ("joint") or one per
+    # network, the losses summed ("separate", as multi-discriminator GANs train theirs)
+    two_view_loss: str = "joint"
     # "reference": the model files' standard operations; "fast": core.models.kernels, with
     # the generator compiled (about a minute at the first iteration). The same computation;
     # the front-ends default to "fast"
@@ -163,6 +167,16 @@ class TrainingConfig:
             raise ValueError(
                 f"discriminator_pooling must be one of {', '.join(POOLINGS)}, got "
                 f"{self.discriminator_pooling!r}"
+            )
+        if self.two_view_loss not in TWO_VIEW_LOSSES:
+            raise ValueError(
+                f"two_view_loss must be one of {', '.join(TWO_VIEW_LOSSES)}, got "
+                f"{self.two_view_loss!r}"
+            )
+        if self.two_view_loss != "joint" and "+" not in self.discriminator_pooling:
+            raise ValueError(
+                f"two_view_loss {self.two_view_loss} needs a two-view discriminator "
+                f"(discriminator_pooling concat+…), not {self.discriminator_pooling}"
             )
 
     @classmethod
@@ -227,6 +241,15 @@ def resolve_device(name: str) -> torch.device:
 
 
 def discriminator_loss(kind: LossKind, real: torch.Tensor, fake: torch.Tensor) -> torch.Tensor:
+    """The D loss of ``(N,)`` scores, or of ``(N, K)`` per-network ones: each column its
+    own loss, summed (the Wasserstein loss is linear: the same as on the summed score)."""
+    if real.dim() == 2:
+        columns = zip(real.unbind(-1), fake.unbind(-1), strict=True)
+        return sum(_loss_of_scores(kind, r, f) for r, f in columns)
+    return _loss_of_scores(kind, real, fake)
+
+
+def _loss_of_scores(kind: LossKind, real: torch.Tensor, fake: torch.Tensor) -> torch.Tensor:
     if kind == "hinge":
         return F.relu(1 - real).mean() + F.relu(1 + fake).mean()
     return fake.mean() - real.mean()
@@ -521,10 +544,13 @@ class Trainer:
             fake = fakes[k * local : (k + 1) * local]
             fl = fake_labels[k * local : (k + 1) * local]
             with self._autocast():
-                scores = self._d_train(torch.cat([real, fake]), torch.cat([real_labels, fl]))
-            scores = scores.float()
+                scores = self._d_train(torch.cat([real, fake]), torch.cat([real_labels, fl]),
+                                       per_network=cfg.two_view_loss == "separate")  # fmt: skip
+            scores = scores.float()  # (2·local,) or (2·local, 2)
+            d_loss = discriminator_loss(cfg.loss, scores[:local], scores[local:])
+            if scores.dim() == 2:
+                scores = scores.sum(-1)
             d_real, d_fake = scores[:local], scores[local:]
-            d_loss = discriminator_loss(cfg.loss, d_real, d_fake)
             if cfg.loss == "wgan-gp":
                 d_loss = d_loss + cfg.gp_weight * self._gradient_penalty(real, fake, real_labels)
             self.d_opt.zero_grad(set_to_none=True)

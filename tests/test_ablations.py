@@ -18,7 +18,7 @@ from core.models.kernels import build_discriminator, use_kernels
 from core.models.kinds import get_kind
 from core.sampling import MotionSampler
 from core.skeleton import NTU25
-from core.training import Trainer, TrainingConfig
+from core.training import TWO_VIEW_LOSSES, Trainer, TrainingConfig, discriminator_loss
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -142,12 +142,57 @@ def test_a_person_branch_adds_a_pooled_network_whose_score_adds_to_the_concatena
     labels = torch.tensor([0, 1, 2, 1])
     torch.testing.assert_close(both(x, labels), concat(x, labels) + pooled(x, labels),
                                rtol=0, atol=1e-12)  # fmt: skip
+    # per network: the two scores side by side (what the separate hinges train on)
+    per_network = both(x, labels, per_network=True)
+    assert per_network.shape == (4, 2)
+    torch.testing.assert_close(per_network[:, 0], concat(x, labels), rtol=0, atol=1e-12)
+    torch.testing.assert_close(per_network[:, 1], pooled(x, labels), rtol=0, atol=1e-12)
+    assert torch.equal(concat(x, labels, per_network=True)[:, 0], concat(x, labels))
     # the branch sees each person alone: permuting persons moves only the concatenating score
     order = [2, 0, 1]
     torch.testing.assert_close(pooled(x[:, order], labels), pooled(x, labels), rtol=0, atol=1e-9)
     assert not torch.allclose(both(x[:, order], labels), both(x, labels))
     with pytest.raises(ValueError, match="pooling must be one of"):
         DiscriminatorConfig(3, 25, NTU25.bones, persons=2, pooling="max+concat")
+
+
+def test_separate_hinges_train_a_network_whose_margin_the_summed_score_already_meets():
+    """Joint: one hinge on the summed score; separate: each column its own, summed. Here
+    the sum meets the margin (joint loss 0, no gradient) while the second network is wrong
+    on both samples (separate loss 3)."""
+    real = torch.tensor([[2.0, -0.5]], requires_grad=True)
+    fake = torch.tensor([[-2.0, 0.5]], requires_grad=True)
+    joint = discriminator_loss("hinge", real.sum(-1), fake.sum(-1))
+    separate = discriminator_loss("hinge", real, fake)
+    assert joint.item() == 0.0
+    assert separate.item() == 3.0  # relu(1 - 2) + relu(1 + 0.5), twice
+    separate.backward()
+    assert real.grad.tolist() == [[0.0, -1.0]] and fake.grad.tolist() == [[0.0, 1.0]]
+    # one column is the (N,) loss; the Wasserstein loss is linear, so it cannot tell them apart
+    r, f = torch.randn(5, 2, dtype=torch.float64), torch.randn(5, 2, dtype=torch.float64)
+    assert torch.equal(discriminator_loss("hinge", r[:, :1], f[:, :1]),
+                       discriminator_loss("hinge", r[:, 0], f[:, 0]))  # fmt: skip
+    torch.testing.assert_close(discriminator_loss("wgan-gp", r, f),
+                               discriminator_loss("wgan-gp", r.sum(-1), f.sum(-1)))  # fmt: skip
+    with pytest.raises(ValueError, match="two_view_loss separate needs a two-view"):
+        TrainingConfig(two_view_loss="separate", discriminator_pooling="attention")
+    with pytest.raises(ValueError, match="two_view_loss must be one of joint, separate"):
+        TrainingConfig(two_view_loss="each", discriminator_pooling="concat+max")
+
+
+@pytest.mark.parametrize(("two_view_loss", "columns"), [("joint", None), ("separate", 2)])
+def test_the_trainer_hands_the_loss_the_summed_or_the_per_network_scores(
+    tmp_path, two, monkeypatch, two_view_loss, columns
+):
+    import core.training
+
+    seen, loss = [], core.training.discriminator_loss
+    monkeypatch.setattr(core.training, "discriminator_loss",
+                        lambda kind, real, fake: seen.append(real.shape) or loss(kind, real, fake))  # fmt: skip
+    training = {"discriminator_pooling": "concat+avg", "two_view_loss": two_view_loss}
+    trainer = _trainer(two, tmp_path, 1, {}, training)
+    trainer.run()
+    assert seen == [torch.Size([2] if columns is None else [2, columns])] * 4  # 4 D steps
 
 
 # --- the shared latent, the pooled discriminators' invariance --------------------------
@@ -238,6 +283,11 @@ SWITCHED_RUNS = {
     "avg": (2, {}, {"discriminator_pooling": "avg"}),
     "attention-wgan-gp": (2, {}, {"discriminator_pooling": "attention", "loss": "wgan-gp"}),
     "concat+max": (2, {}, {"discriminator_pooling": "concat+max"}),
+    "concat+attention-separate": (
+        2,
+        {},
+        {"discriminator_pooling": "concat+attention", "two_view_loss": "separate"},
+    ),
     "sinusoidal-gaussian": (1, {"positional_encoding": "sinusoidal"}, {"prior": "gaussian"}),
     "independent-unshared": (2, {"positional_encoding": "independent", "shared_latent": False}, {}),
     "concat": (2, {"interaction": "concat"}, {}),
@@ -308,11 +358,12 @@ def test_train_help_lists_every_switch(capsys):
                    "--positional-encoding {factored,independent,sinusoidal}",
                    "--interaction {iformer,concat}", "--unshared-latent",
                    "--discriminator-pooling {concat,avg,max,attention,concat+avg,concat+max,"
-                   "concat+attention}",
+                   "concat+attention}", "--two-view-loss {joint,separate}",
                    "--model {actformer,action2motion,actor,csgn}"):  # fmt: skip
         assert switch in text
     assert commands.DISCRIMINATOR_POOLINGS == POOLINGS
     assert commands.GENERATOR_TOKENS == TOKENS
+    assert commands.TWO_VIEW_LOSSES == TWO_VIEW_LOSSES
 
 
 def _run(argv: list, capsys) -> tuple[int, str]:
@@ -333,6 +384,14 @@ def _run(argv: list, capsys) -> tuple[int, str]:
             ("--discriminator-pooling concat+attention", "--persons 1"),
         ),
         (["--interaction", "concat"], ("--interaction concat", "--persons 1")),
+        (
+            ["--persons", 2, "--two-view-loss", "separate"],
+            ("--two-view-loss separate", "--discriminator-pooling concat"),
+        ),
+        (
+            ["--persons", 2, "--two-view-loss", "separate", "--discriminator-pooling", "max"],
+            ("--two-view-loss separate", "--discriminator-pooling max"),
+        ),
         (["--positional-encoding", "independent"], ("--positional-encoding", "--persons 1")),
         (
             ["--persons", 2, "--unshared-latent", "--interaction", "concat"],
@@ -370,6 +429,9 @@ def test_graph_tokens_on_a_skeleton_without_a_pyramid_are_refused(tmp_path, caps
 def test_the_ablation_checks_pass_what_fits(capsys):
     commands.check_ablation_flags({"shared_latent": False}, {"discriminator_pooling": "avg"}, 2)
     commands.check_ablation_flags({"tokens": "graphconv"}, {"prior": "gaussian"}, 1)
+    commands.check_ablation_flags(
+        {}, {"discriminator_pooling": "concat+max", "two_view_loss": "separate"}, 2
+    )
     args = argparse.Namespace(**{flag.dest: None for flag in commands.MODEL_FLAGS})
     args.generator_tokens, args.discriminator_pooling = "graphconv", "attention"
     assert commands.model_flags_given(args, "actformer") == (

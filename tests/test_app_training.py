@@ -387,13 +387,25 @@ def test_the_model_box_offers_the_kinds_and_the_ablation_switches(qtbot, panel, 
     boxes = panel.switch_widgets
     assert set(boxes) == {s.field for s in SWITCHES} == {
         "prior", "tokens", "positional_encoding", "interaction", "shared_latent",
-        "discriminator_pooling",
+        "discriminator_pooling", "two_view_loss",
     }  # fmt: skip
-    assert all(w.isEnabled() for w in boxes.values())  # ActFormer, 2 persons: all apply
+    # ActFormer, 2 persons: all apply but the two-view loss, which needs a concat+… D
+    assert all(w.isEnabled() for name, w in boxes.items() if name != "two_view_loss")
+    assert not boxes["two_view_loss"].isEnabled()
+    assert "only for a two-view discriminator" in boxes["two_view_loss"].toolTip()
+    boxes["two_view_loss"].setCurrentIndex(boxes["two_view_loss"].findData("separate"))
+    assert "two_view_loss" not in panel.request().options  # off here: not sent
+    pooling = boxes["discriminator_pooling"]
+    pooling.setCurrentIndex(pooling.findData("concat+attention"))
+    assert boxes["two_view_loss"].isEnabled()
+    config = panel.request().training_config()
+    assert (config.discriminator_pooling, config.two_view_loss) == ("concat+attention", "separate")
+    boxes["two_view_loss"].setCurrentIndex(boxes["two_view_loss"].findData("joint"))
+    pooling.setCurrentIndex(pooling.findData("concat"))
     assert panel.request().model_options == {} and "prior" not in panel.request().options
 
     panel.persons_box.setCurrentIndex(panel.persons_box.findData(1))
-    for name in ("interaction", "shared_latent", "discriminator_pooling"):
+    for name in ("interaction", "shared_latent", "discriminator_pooling", "two_view_loss"):
         assert not boxes[name].isEnabled() and "needs several persons" in boxes[name].toolTip()
     pe = boxes["positional_encoding"]
     assert not pe.model().item(pe.findData("independent")).isEnabled()

@@ -15,8 +15,9 @@ split is trained on, and the persons box offers only the cache's person count.
 
 The Model box picks the model kind (`core.models.kinds`) and the ablation switches of the
 paper's Tables 3–5 (`SWITCHES`: latent prior, generator tokens, positional encoding,
-interaction, shared latent, discriminator pooling); a switch that does not apply to the kind
-or to the person count is disabled, its tooltip says why, and a new run gets its default.
+interaction, shared latent, discriminator pooling and its two-view loss); a switch that
+does not apply to the kind or to the person count is disabled, its tooltip says why, and a
+new run gets its default.
 
 Plots are redrawn at most every `PLOT_INTERVAL_MS` (events may arrive much faster).
 """
@@ -128,6 +129,9 @@ SWITCHES = (
            "concat+avg", "concat+max", "concat+attention"), GAN_KINDS, False, True,
            "avg / max / attention: one per-person discriminator, features pooled, Table 4 "
            "(5)-(7); concat+…: the concatenating one plus such a per-person one (this lab's)"),
+    Switch("two_view_loss", "Two-view D loss", ("joint", "separate"), GAN_KINDS, False, True,
+           "with concat+…: one hinge on the summed score (joint) or one per network "
+           "(separate; this lab's)"),
 )  # fmt: skip
 
 
@@ -505,6 +509,9 @@ class TrainingPanel(QWidget):
         interaction = self.switch_widgets["interaction"]
         if switch.field == "shared_latent" and _value(interaction) == "concat":
             return "concatenated persons have one token stream, hence one latent"
+        pooling = _value(self.switch_widgets["discriminator_pooling"])
+        if switch.field == "two_view_loss" and "+" not in pooling:
+            return "only for a two-view discriminator (concat+…)"
         return ""
 
     def _update_switches(self, *_) -> None:

@@ -15,7 +15,8 @@ one self-attention layer then the mean) before the projection head.
 ``pooling`` ``"concat+avg"``, ``"concat+max"`` or ``"concat+attention"`` (this lab's, not the
 paper's) keeps the paper's concatenating network and adds a second one of its own weights
 that sees each person alone, pooled as named (`GraphDiscriminator.person_branch`); the score
-is the sum of the two. The first judges how the persons move together, the second each
+is the sum of the two (the training loss takes them apart with ``per_network``: each
+network its own hinge, `core.training.TrainingConfig.two_view_loss`). The first judges how the persons move together, the second each
 person's own motion, which the concatenating one judges less well as persons are added
 (``docs/training.md``, "Three persons").
 Faster computations of the same map, chosen by name: `core.models.kernels`.
@@ -297,9 +298,17 @@ class GraphDiscriminator(nn.Module):
         h = F.conv1d(h.reshape(n, v * c, t), weight, self.final_bias, stride=2, padding=1)
         return F.leaky_relu(h, SLOPE).sum(-1)  # (N, C_final)
 
-    def forward(self, x: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self, x: torch.Tensor, labels: torch.Tensor, per_network: bool = False
+    ) -> torch.Tensor:
+        """``(N, P, T, V, C)`` motion, ``(N,)`` labels → ``(N,)`` scores; with
+        ``per_network``, ``(N, K)``: column 0 this network's, column 1 the person branch's
+        (K = 2 with one, else 1). The ``(N,)`` score is their sum."""
         h = self.features(x)
         scores = self.score(h).squeeze(-1) + (self.class_embedding(labels) * h).sum(-1)
         if self.person_branch is not None:
-            scores = scores + self.person_branch(x, labels)
-        return scores
+            branch = self.person_branch(x, labels)
+            if per_network:
+                return torch.stack([scores, branch], dim=-1)
+            scores = scores + branch
+        return scores[:, None] if per_network else scores
