@@ -177,6 +177,8 @@ MODEL_FLAGS = (
     ),
     ModelFlag("--kernel", _fields("csgn", "kernel"), "temporal kernel (odd)", int),
 )
+# the TrainingConfig fields of the ablation flags (a resumed run keeps its own unless given)
+ABLATION_FIELDS = ("loss", "prior", "single_length_scale", "discriminator_pooling", "two_view_loss")
 # what the TrainingConfig flags mean when not given
 TRAINING_DEFAULTS = {
     "loss": "hinge",
@@ -538,13 +540,7 @@ def _training_config(args: argparse.Namespace, kind, saved: dict, training_field
     published = kind.training
     ablations = {
         name: training_fields.get(name, saved.get(name, TRAINING_DEFAULTS.get(name)))
-        for name in (
-            "loss",
-            "prior",
-            "single_length_scale",
-            "discriminator_pooling",
-            "two_view_loss",
-        )
+        for name in ABLATION_FIELDS
     }
     return TrainingConfig.for_model(
         kind.name,

@@ -15,10 +15,10 @@ one self-attention layer then the mean) before the projection head.
 ``pooling`` ``"concat+avg"``, ``"concat+max"`` or ``"concat+attention"`` (this lab's, not the
 paper's) keeps the paper's concatenating network and adds a second one of its own weights
 that sees each person alone, pooled as named (`GraphDiscriminator.person_branch`); the score
-is the sum of the two (the training loss takes them apart with ``per_network``: each
-network its own hinge, `core.training.TrainingConfig.two_view_loss`). The first judges how the persons move together, the second each
-person's own motion, which the concatenating one judges less well as persons are added
-(``docs/training.md``, "Three persons").
+is the sum of the two (``per_network`` gives them apart, for a hinge per network:
+`core.training.TrainingConfig.two_view_loss`). The first judges how the persons move
+together, the second each person's own motion, which the concatenating one judges less well
+as persons are added (``docs/training.md``, "Three persons").
 Faster computations of the same map, chosen by name: `core.models.kernels`.
 """
 
