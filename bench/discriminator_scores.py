@@ -33,9 +33,7 @@ from bench.common import add_window_arguments, emit, real_windows, set_threads
 def load_run(folder: Path) -> tuple[torch.nn.Module, torch.nn.Module, dict, int]:
     """``(discriminator, raw generator, run.json, iteration)`` of an ActFormer run folder's
     saved training state, eval mode."""
-    from safetensors import safe_open
-    from safetensors.torch import load_file
-
+    from core.checkpoint import load_tensors
     from core.models.discriminator import DiscriminatorConfig, GraphDiscriminator
     from core.models.generator import ActFormerGenerator, GeneratorConfig
     from core.training import TRAINING_STATE
@@ -43,9 +41,8 @@ def load_run(folder: Path) -> tuple[torch.nn.Module, torch.nn.Module, dict, int]
     info = json.loads((folder / "run.json").read_text())
     if info.get("model", "actformer") != "actformer" or "discriminator" not in info:
         raise SystemExit(f"{folder / 'run.json'}: not an ActFormer GAN run")
-    state = load_file(folder / TRAINING_STATE)
-    with safe_open(folder / TRAINING_STATE, "pt") as f:
-        iteration = int(json.loads(f.metadata()["json"])["iteration"])
+    state, meta = load_tensors(folder / TRAINING_STATE)
+    iteration = int(meta["iteration"])
 
     def part(module: torch.nn.Module, prefix: str) -> torch.nn.Module:
         module.load_state_dict({k.removeprefix(prefix): v for k, v in state.items()
