@@ -172,7 +172,7 @@ def default_trainer_factory(request: TrainingRequest) -> Trainer:
             validation = validation_for(data, dataset)
         except (ValidationError, CheckpointError) as exc:
             notes.append(f"in-training evaluation is off: {exc}")
-            config = replace(config, eval_every=0, keep_best=None)
+            config = replace(config, eval_every=0, keep_best=None, keep_best_min_accuracy=0.0)
     trainer = Trainer(
         dataset, request.out_dir, config, model, widths, validation=validation, model=kind.name
     )

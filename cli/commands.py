@@ -389,6 +389,10 @@ def _add_train_arguments(t: argparse.ArgumentParser) -> None:
     quality.add_argument("--keep-best", choices=KEEP_BEST, default=None,
                          help="keep the best-scoring weights in best/model.safetensors (fid_a: "
                          "several persons); --resume keeps the run's own unless given")  # fmt: skip
+    quality.add_argument("--keep-best-min-accuracy", type=float, default=None, metavar="A",
+                         help="with --keep-best: pass over weights whose validation Accuracy "
+                         "is below A (a fraction, e.g. 0.9) while any has reached it "
+                         "(default 0); --resume keeps the run's own unless given")  # fmt: skip
     quality.add_argument("--recognizer", default="default",
                          help="recogniser for the scores: 'default' or a file")  # fmt: skip
     quality.add_argument("--validation", default="auto", metavar="SPEC",
@@ -534,6 +538,12 @@ def _training_config(args: argparse.Namespace, kind, saved: dict, training_field
     keep_best = own(args.keep_best, "keep_best", None) if eval_every else args.keep_best
     if keep_best and not eval_every:
         raise UsageError("--keep-best needs --eval-every > 0")
+    min_accuracy = own(args.keep_best_min_accuracy, "keep_best_min_accuracy", 0.0)
+    if args.keep_best_min_accuracy is not None and not 0.0 <= min_accuracy <= 1.0:
+        raise UsageError(f"--keep-best-min-accuracy {min_accuracy}: a fraction in [0, 1]")
+    if args.keep_best_min_accuracy and not keep_best:
+        raise UsageError("--keep-best-min-accuracy needs --keep-best")
+    min_accuracy = min_accuracy if keep_best else 0.0
     if args.seed is not None and args.seed != saved.get("seed", args.seed):
         raise UsageError(f"--seed {args.seed}: the run in {out} has --seed {saved['seed']}")
     filter_norm = training_fields.get("d_filter_norm") or saved.get("d_filter_norm")
@@ -559,6 +569,7 @@ def _training_config(args: argparse.Namespace, kind, saved: dict, training_field
         eval_per_class=own(args.eval_per_class, "eval_per_class", 20),
         eval_raw=args.eval_raw or saved.get("eval_raw", False),
         keep_best=keep_best,
+        keep_best_min_accuracy=min_accuracy,
         d_warmup=own(args.d_warmup, "d_warmup", 0),
         init_generator=saved.get("init_generator"),  # a resumed run's, for the record
         init_generator_sha256=saved.get("init_generator_sha256"),
@@ -608,7 +619,7 @@ def _in_training_validation(args: argparse.Namespace, dataset, config):
             if asked:
                 raise UsageError(f"--eval-every: {exc}") from None
             print(f"note: in-training evaluation is off: {exc}", file=sys.stderr)
-            config = replace(config, eval_every=0, keep_best=None)
+            config = replace(config, eval_every=0, keep_best=None, keep_best_min_accuracy=0.0)
     if config.keep_best == "fid_a" and (validation is None or not validation.single_person):
         raise UsageError(
             "--keep-best fid_a: FID^a needs several persons; this run has one"

@@ -131,6 +131,9 @@ class TrainingConfig:
     eval_per_class: int = 20
     eval_raw: bool = False  # with a weight average, also score the raw weights (twice the cost)
     keep_best: str | None = None  # "fid_w", "accuracy" or "fid_a": keep best/model.safetensors
+    # keep-best passes over weights whose validation Accuracy is below this fraction while
+    # any score has reached it (0: no floor); the acceptance bars ask for both Accuracy and FID
+    keep_best_min_accuracy: float = 0.0
     # the model file G started from (`start_from`; None: random init) and its weights' sha256
     init_generator: str | None = None
     init_generator_sha256: str | None = None
@@ -159,6 +162,12 @@ class TrainingConfig:
             )
         if self.keep_best and not self.eval_every:
             raise ValueError("keep_best needs eval_every > 0 (the scores it keeps the best of)")
+        if not 0.0 <= self.keep_best_min_accuracy <= 1.0:
+            raise ValueError(
+                f"keep_best_min_accuracy must be in [0, 1], got {self.keep_best_min_accuracy}"
+            )
+        if self.keep_best_min_accuracy and not self.keep_best:
+            raise ValueError("keep_best_min_accuracy needs keep_best (the scores it filters)")
         if self.d_filter_norm not in ("per-joint", "stack"):
             raise ValueError(
                 f"d_filter_norm must be 'per-joint' or 'stack', got {self.d_filter_norm!r}"
@@ -699,13 +708,15 @@ class Trainer:
 
     def _rank(self, scores: dict) -> tuple[float, ...]:
         """Higher is better, by ``keep_best`` (accuracy: ties broken by the lower FID_w),
-        after the persons being apart (`MIN_CLOSEST_PAIR_RATIO`; one person always is)."""
+        after the persons being apart (`MIN_CLOSEST_PAIR_RATIO`; one person always is), then
+        the Accuracy reaching ``keep_best_min_accuracy``."""
         apart = float(scores.get("val_closest_pair_ratio", 1.0) >= MIN_CLOSEST_PAIR_RATIO)
+        accurate = float(scores["val_accuracy"] >= self.config.keep_best_min_accuracy)
         if self.config.keep_best == "accuracy":
-            return (apart, scores["val_accuracy"], -scores["val_fid_w"])
+            return (apart, accurate, scores["val_accuracy"], -scores["val_fid_w"])
         if self.config.keep_best == "fid_a":
-            return (apart, -scores["val_fid_a"])
-        return (apart, -scores["val_fid_w"])
+            return (apart, accurate, -scores["val_fid_a"])
+        return (apart, accurate, -scores["val_fid_w"])
 
     def _save_best(
         self, row: dict, scores: ValidationScores, weights: torch.nn.Module, which: str
@@ -720,7 +731,8 @@ class Trainer:
                 "scores": row}  # fmt: skip
         save_model(folder / "model", weights, info)
         self.best = kept
-        best = {"iteration": self.iteration, "keep_best": self.config.keep_best, "weights": which,
+        best = {"iteration": self.iteration, "keep_best": self.config.keep_best,
+                "min_accuracy": self.config.keep_best_min_accuracy, "weights": which,
                 "kept": kept, "scores": row}  # fmt: skip
         write_text_atomic(folder / "best.json", json.dumps(best, indent=2) + "\n")
 

@@ -157,7 +157,60 @@ def test_weights_that_draw_a_person_twice_are_not_kept_while_others_keep_them_ap
     resumed = make_trainer(tmp_path, iterations=2, dataset=training, validation=validation,
                            eval_every=2, eval_per_class=2, keep_best="fid_w")  # fmt: skip
     resumed.resume()
-    assert resumed._rank(resumed.best) == (1.0, -7.0)
+    assert resumed._rank(resumed.best) == (1.0, 1.0, -7.0)
+
+
+def test_an_accuracy_floor_passes_over_inaccurate_weights_while_others_reach_it(
+    tmp_path, synthetic_run_data
+):
+    training, validation = synthetic_run_data
+    settings = dict(dataset=training, validation=validation, eval_every=2, eval_per_class=2,
+                    keep_best="fid_w", keep_best_min_accuracy=0.9)  # fmt: skip
+    trainer = make_trainer(tmp_path, iterations=2, **settings)
+    for _ in trainer.steps():
+        pass
+    trainer.best = None
+
+    def kept_after(accuracy: float, fid_w: float, iteration: int) -> int:
+        trainer.iteration = iteration
+        trainer.scorer.score = lambda g, i: ValidationScores(i, accuracy, fid_w, 9.0)
+        trainer.validate()
+        return json.loads((tmp_path / BEST / "best.json").read_text())["iteration"]
+
+    assert kept_after(0.5, 8.0, 10) == 10  # nothing better yet: kept, though inaccurate
+    assert kept_after(0.6, 7.5, 15) == 15  # both below the floor: the lower FID wins
+    assert kept_after(0.95, 9.0, 20) == 20  # at the floor beats below it, whatever the FID
+    assert kept_after(0.6, 1.0, 30) == 20  # a far lower FID below the floor: not kept
+    assert kept_after(0.9, 7.0, 40) == 40  # at the bound, and a lower FID
+    best = json.loads((tmp_path / BEST / "best.json").read_text())
+    assert best["min_accuracy"] == 0.9 and best["kept"]["val_accuracy"] == 0.9
+    # resumed under a higher floor, the kept weights no longer reach it
+    resumed = make_trainer(tmp_path, iterations=2, **{**settings, "keep_best_min_accuracy": 0.95})
+    resumed.resume()
+    assert resumed._rank(resumed.best) == (1.0, 0.0, -7.0)
+    with pytest.raises(ValueError, match=r"keep_best_min_accuracy must be in \[0, 1\], got 1.5"):
+        TrainingConfig(eval_every=2, keep_best="fid_w", keep_best_min_accuracy=1.5)
+    with pytest.raises(ValueError, match="keep_best_min_accuracy needs keep_best"):
+        TrainingConfig(eval_every=2, keep_best_min_accuracy=0.9)
+
+
+def test_the_accuracy_floor_on_the_command_line(tmp_path, capsys):
+    base = ["train", "--data", "synthetic", "--persons", "1", "--iterations", "1",
+            "--out", str(tmp_path / "r")]  # fmt: skip
+    assert main([*base, "--keep-best-min-accuracy", "0.9"]) == 2
+    assert capsys.readouterr().err.strip() == "error: --keep-best-min-accuracy needs --keep-best"
+    assert main([*base, "--keep-best", "fid_w", "--keep-best-min-accuracy", "90"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "error: --keep-best-min-accuracy 90.0: a fraction in [0, 1]"
+    )
+    assert not (tmp_path / "r").exists()
+    assert "--keep-best-min-accuracy A" in _train_help(capsys)
+
+
+def _train_help(capsys) -> str:
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    return capsys.readouterr().out
 
 
 def test_scoring_does_not_change_the_training(tmp_path, synthetic_run_data):
