@@ -15,9 +15,9 @@ Protocol (`evaluate`):
 3. Recogniser features (the pooled ST-GCN feature) and predictions of every set; with a
    single-person recogniser also per-person features max-pooled over persons (FID^a).
 4. Accuracy = mean per-class accuracy of the recogniser on each set against the intended
-   labels; FID_w over all samples; FID_m per class then averaged; Diversity (200 random
-   pairs) and Multimodality (20 same-class pairs per class) as mean ± 95 % interval over
-   ``repeats`` draws.
+   labels (each class also records what its samples were predicted as); FID_w over all
+   samples; FID_m per class then averaged; Diversity (200 random pairs) and Multimodality
+   (20 same-class pairs per class) as mean ± 95 % interval over ``repeats`` draws.
 
 5. With the training split given: the memorisation check (`core.memorisation`) of up to
    `MEMORISATION_PER_CLASS` generated samples and real reference samples per class, all
@@ -54,6 +54,7 @@ from core.metrics import (
     max_pool_persons,
     multimodality,
     per_class_accuracy,
+    predicted_counts,
 )
 from core.person_separation import limb_closest_pair_distances, separation_summary
 from core.recognition import TrainedRecognizer, clip_windows, dataset_hash
@@ -200,6 +201,7 @@ def _set_metrics(
         features, labels, stats_features, stats_labels, warn_singular=False
     )
     acc_classes = per_class_accuracy(predictions, labels)
+    counts = predicted_counts(predictions, labels, len(class_names))
     result = {
         "samples": int(features.shape[0]),
         "accuracy": accuracy(predictions, labels),
@@ -215,6 +217,8 @@ def _set_metrics(
                 "accuracy": acc_classes.get(c),
                 "fid": fid_classes.get(c),
                 "samples": int((labels == c).sum()),
+                # what the recogniser took them for (the classes it predicted at least once)
+                "predicted": {class_names[k]: int(n) for k, n in enumerate(counts.get(c, ())) if n},
             }
             for c in range(len(class_names))
         },
@@ -419,6 +423,19 @@ def memorisation_check(
     return summary
 
 
+def most_taken_for(name: str, entry: dict) -> tuple[str, float] | None:
+    """The other class that a class's samples were most often predicted as, and the share
+    of its samples (ties: the first class in the report); None when none was, or for
+    reports written before ``predicted`` was recorded."""
+    predicted = entry.get("predicted")
+    samples = entry.get("samples")
+    others = [(n, other) for other, n in (predicted or {}).items() if other != name]
+    if not others or not samples:
+        return None
+    count, other = max(others, key=lambda pair: pair[0])
+    return other, count / samples
+
+
 def _fmt(value, digits: int = 3) -> str:
     return "–" if value is None else f"{value:.{digits}f}"
 
@@ -445,14 +462,19 @@ def report_markdown(result: dict) -> str:
         )
     lines += [
         "",
-        "| class | Acc. real (%) | Acc. generated (%) | FID real | FID generated |",
-        "|---|---:|---:|---:|---:|",
+        "| class | Acc. real (%) | Acc. generated (%) | FID real | FID generated "
+        "| generated most often taken for |",
+        "|---|---:|---:|---:|---:|---|",
     ]
     for name in result["class_names"]:
         r, g = result["real"]["per_class"][name], result["generated"]["per_class"][name]
         acc_r = "–" if r["accuracy"] is None else f"{100 * r['accuracy']:.1f}"
         acc_g = "–" if g["accuracy"] is None else f"{100 * g['accuracy']:.1f}"
-        lines.append(f"| {name} | {acc_r} | {acc_g} | {_fmt(r['fid'])} | {_fmt(g['fid'])} |")
+        taken = most_taken_for(name, g)
+        taken_for = "–" if taken is None else f"{taken[0]} ({100 * taken[1]:.0f} %)"
+        lines.append(
+            f"| {name} | {acc_r} | {acc_g} | {_fmt(r['fid'])} | {_fmt(g['fid'])} | {taken_for} |"
+        )
     sizes = result["sizes"]
     lines += [
         "",

@@ -126,6 +126,17 @@ def per_class_accuracy(predictions, labels) -> dict[int, float]:
     return {int(c): float((predictions[labels == c] == c).mean()) for c in np.unique(labels)}
 
 
+def predicted_counts(predictions, labels, classes: int) -> dict[int, np.ndarray]:
+    """For each class present in ``labels``, how many of its samples were predicted as each
+    of the ``classes`` classes: ``{class: counts (classes,)}`` (a confusion matrix's rows)."""
+    predictions = np.asarray(predictions).astype(np.int64)
+    labels = _labels("predicted counts", labels, predictions.shape[0])
+    return {
+        int(c): np.bincount(predictions[labels == c], minlength=classes)[:classes]
+        for c in np.unique(labels)
+    }
+
+
 def accuracy(predictions, labels) -> float:
     """Mean of the per-class accuracies (each class present in ``labels`` weighs the same)."""
     return float(np.mean(list(per_class_accuracy(predictions, labels).values())))

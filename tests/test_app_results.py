@@ -21,6 +21,7 @@ from app.panels.results import (
     METRIC_ROWS,
     EvaluationSettings,
     ResultsPanel,
+    confusion_summary,
     format_metric,
     run_evaluation,
 )
@@ -71,6 +72,31 @@ def _assert_shows(panel: ResultsPanel, report: dict) -> None:
         assert panel.fid_chart.generated[i] == pytest.approx(
             report["generated"]["per_class"][name]["fid"]
         )
+    assert panel.confusion_label.text() == confusion_summary(report)
+    assert panel.confusion_label.text().startswith("Generated samples ")
+
+
+def test_the_confusion_line_lists_classes_taken_for_another_at_least_a_tenth_of_the_time():
+    def report(predicted: dict) -> dict:
+        per_class = {
+            name: {"samples": 100, "predicted": counts} for name, counts in predicted.items()
+        }
+        return {"class_names": list(predicted), "generated": {"per_class": per_class}}
+
+    mixed = report({
+        "push": {"hug": 71, "point_at": 16, "push": 13},
+        "follow": {"follow": 72, "push": 24, "hug": 4},
+        "hug": {"hug": 91, "push": 9},
+    })  # fmt: skip
+    assert confusion_summary(mixed) == (
+        "Generated samples most often taken for another class: push → hug 71%, follow → push 24%"
+    )
+    clean = report({"push": {"push": 95, "hug": 5}, "hug": {"hug": 100}})
+    assert confusion_summary(clean) == (
+        "Generated samples taken for another class: none as often as 10%"
+    )
+    older = {"class_names": ["push"], "generated": {"per_class": {"push": {"samples": 100}}}}
+    assert confusion_summary(older) == ""
 
 
 def _close(widget) -> None:

@@ -16,6 +16,7 @@ from core.metrics import (
     max_pool_persons,
     multimodality,
     per_class_accuracy,
+    predicted_counts,
     sqrtm_psd,
 )
 
@@ -116,6 +117,22 @@ def test_accuracy_is_the_mean_of_per_class_accuracies():
     assert accuracy(preds, labels) == pytest.approx(0.5)  # overall would be 5/7
     with pytest.raises(MetricError):
         accuracy(preds, labels[:3])
+
+
+def test_predicted_counts_are_the_confusion_matrix_rows_of_the_present_classes():
+    labels = np.array([0, 0, 0, 0, 1, 2, 2])
+    preds = np.array([0, 3, 0, 3, 0, 2, 1])
+    counts = predicted_counts(preds, labels, 4)
+    assert sorted(counts) == [0, 1, 2]  # class 3 has no samples of its own
+    assert counts[0].tolist() == [2, 0, 0, 2] and counts[1].tolist() == [1, 0, 0, 0]
+    assert counts[2].tolist() == [0, 1, 1, 0]
+    matrix = np.zeros((4, 4), dtype=int)
+    np.add.at(matrix, (labels, preds), 1)  # the matrix built another way
+    for c, row in counts.items():
+        assert row.tolist() == matrix[c].tolist()
+        assert row[c] / row.sum() == per_class_accuracy(preds, labels)[c]
+    with pytest.raises(MetricError, match="predicted counts: \\(3,\\) labels for 7 samples"):
+        predicted_counts(preds, labels[:3], 4)
 
 
 def test_fid_per_class_on_hand_made_features():

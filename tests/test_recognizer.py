@@ -13,7 +13,7 @@ import cli.evaluation as eval_cli
 import core.recognition as recognition
 from cli.commands import run_subcommand
 from core.checkpoint import CheckpointError
-from core.evaluation import EvaluationError, evaluate, report_markdown, split_real
+from core.evaluation import EvaluationError, evaluate, most_taken_for, report_markdown, split_real
 from core.models.recognizer import (
     STANDARD_STRIDES,
     STANDARD_WIDTHS,
@@ -363,6 +363,26 @@ def test_generator_ignoring_labels_scores_worse(split, trained):
     assert again == good
     table = report_markdown(good)
     assert "| Generated |" in table and "| Real (reference) |" in table and "| walk |" in table
+    assert "generated most often taken for |" in table
+    for part in (good, bad):
+        for name, entry in part["generated"]["per_class"].items():
+            assert sum(entry["predicted"].values()) == entry["samples"] == 8
+            assert entry["predicted"].get(name, 0) / 8 == entry["accuracy"]
+            taken = most_taken_for(name, entry)
+            others = {k: v for k, v in entry["predicted"].items() if k != name}
+            assert taken == (
+                None if not others else (max(others, key=others.get), max(others.values()) / 8)
+            )
+
+
+def test_most_taken_for_picks_the_commonest_other_class():
+    entry = {"samples": 10, "predicted": {"walk": 5, "run": 2, "jump": 3}}
+    assert most_taken_for("walk", entry) == ("jump", 0.3)
+    assert most_taken_for("jump", entry) == ("walk", 0.5)
+    tie = {"samples": 4, "predicted": {"run": 1, "jump": 1, "walk": 2}}
+    assert most_taken_for("walk", tie) == ("run", 0.25)  # the first in the report
+    assert most_taken_for("walk", {"samples": 3, "predicted": {"walk": 3}}) is None
+    assert most_taken_for("walk", {"samples": 3, "accuracy": 1.0}) is None  # an older report
 
 
 def test_memorisation_check_tells_a_copying_generator_from_a_novel_one(split, trained):

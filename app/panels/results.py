@@ -49,10 +49,12 @@ from app.errors import ErrorReporter
 from app.models import display_name
 from app.state import AppState
 from core.data.dataset import SYNTHETIC_CLIPS_PER_ACTION, MotionDataset
+from core.evaluation import most_taken_for
 from core.sampling import MotionSampler
 from core.schema import read_json_file
 
 DEFAULT_PER_CLASS = 20  # samples per class (the protocol's 100 takes minutes on a laptop)
+CONFUSION_SHARE = 0.1  # a class's samples taken for one other class this often are listed
 DEFAULT_REPEATS = 20
 DEFAULT_REAL_CLIPS = 16  # per action (the protocol's 64 takes minutes on two cores)
 GENERATED_COLOUR, REAL_COLOUR = "#0072B2", "#B0B0B0"
@@ -476,12 +478,14 @@ class ResultsPanel(QWidget):
         self.memorisation_label.setWordWrap(True)
         self.separation_label = QLabel(results)
         self.separation_label.setWordWrap(True)
+        self.confusion_label = QLabel(results)
+        self.confusion_label.setWordWrap(True)
         self.notes_label = QLabel(results)
         self.notes_label.setWordWrap(True)
         self.notes_label.setStyleSheet("color: #606060")
         for widget in (
             self.header_label, self.table, self.memorisation_label, self.separation_label,
-            self.notes_label,
+            self.confusion_label, self.notes_label,
         ):  # fmt: skip
             results_layout.addWidget(widget)
         results_layout.addStretch(1)
@@ -656,6 +660,7 @@ class ResultsPanel(QWidget):
             self.header_label.setText("No results yet: Evaluate, or open a report.")
             self.memorisation_label.setText("")
             self.separation_label.setText("")
+            self.confusion_label.setText("")
             self.notes_label.setText("")
             for chart in (self.accuracy_chart, self.fid_chart):
                 chart.set_values((), [], [])
@@ -685,6 +690,7 @@ class ResultsPanel(QWidget):
             if apart
             else ""
         )
+        self.confusion_label.setText(confusion_summary(report))
         self.notes_label.setText("\n".join(f"Note: {n}" for n in report.get("notes", [])))
         names = list(report["class_names"])
         per_class = {part: report[part]["per_class"] for part in ("generated", "real")}
@@ -700,6 +706,24 @@ class ResultsPanel(QWidget):
             names, values("generated", "accuracy", 100), values("real", "accuracy", 100)
         )
         self.fid_chart.set_values(names, values("generated", "fid"), values("real", "fid"))
+
+
+def confusion_summary(report: dict, min_share: float = CONFUSION_SHARE) -> str:
+    """The classes whose generated samples the recogniser took for one other class at least
+    ``min_share`` of the time, most taken first ("" for reports without the counts)."""
+    per_class = report["generated"]["per_class"]
+    taken = {name: most_taken_for(name, per_class[name]) for name in report["class_names"]}
+    if not any("predicted" in entry for entry in per_class.values()):
+        return ""
+    listed = sorted(
+        ((t[1], name, t[0]) for name, t in taken.items() if t and t[1] >= min_share),
+        key=lambda row: -row[0],
+    )
+    if not listed:
+        return f"Generated samples taken for another class: none as often as {min_share:.0%}"
+    return "Generated samples most often taken for another class: " + ", ".join(
+        f"{name} → {other} {share:.0%}" for share, name, other in listed
+    )
 
 
 def format_metric(value, style: str) -> str:
