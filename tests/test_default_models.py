@@ -15,7 +15,7 @@ from core.sampling import DEFAULT_MODELS, MotionSampler, available_default_perso
 SHIPPED = available_default_persons()
 # generated accuracy measured with `python main.py evaluate` (docs/evaluation.md), with a
 # margin for 10 instead of 100 samples per class
-ACCURACY_FLOOR = {1: 0.4, 2: 0.35, 3: 0.7, 5: 0.7}
+ACCURACY_FLOOR = {1: 0.4, 2: 0.35, 3: 0.9, 5: 0.7}
 
 
 def test_default_models_for_one_and_two_persons_ship():
