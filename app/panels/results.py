@@ -712,17 +712,18 @@ def confusion_summary(report: dict, min_share: float = CONFUSION_SHARE) -> str:
     """The classes whose generated samples the recogniser took for one other class at least
     ``min_share`` of the time, most taken first ("" for reports without the counts)."""
     per_class = report["generated"]["per_class"]
-    taken = {name: most_taken_for(name, per_class[name]) for name in report["class_names"]}
     if not any("predicted" in entry for entry in per_class.values()):
         return ""
-    listed = sorted(
-        ((t[1], name, t[0]) for name, t in taken.items() if t and t[1] >= min_share),
-        key=lambda row: -row[0],
-    )
+    listed = []  # (class, the class it was taken for, share)
+    for name in report["class_names"]:
+        taken = most_taken_for(name, per_class[name])
+        if taken is not None and taken[1] >= min_share:
+            listed.append((name, *taken))
     if not listed:
         return f"Generated samples taken for another class: none as often as {min_share:.0%}"
+    listed.sort(key=lambda row: -row[2])  # stable: classes taken equally often keep their order
     return "Generated samples most often taken for another class: " + ", ".join(
-        f"{name} → {other} {share:.0%}" for share, name, other in listed
+        f"{name} → {other} {share:.0%}" for name, other, share in listed
     )
 
 
