@@ -172,7 +172,7 @@ def default_trainer_factory(request: TrainingRequest) -> Trainer:
             validation = validation_for(data, dataset)
         except (ValidationError, CheckpointError) as exc:
             notes.append(f"in-training evaluation is off: {exc}")
-            config = replace(config, eval_every=0, keep_best=None, keep_best_min_accuracy=0.0)
+            config = config.without_scoring()
     trainer = Trainer(
         dataset, request.out_dir, config, model, widths, validation=validation, model=kind.name
     )

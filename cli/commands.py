@@ -619,7 +619,7 @@ def _in_training_validation(args: argparse.Namespace, dataset, config):
             if asked:
                 raise UsageError(f"--eval-every: {exc}") from None
             print(f"note: in-training evaluation is off: {exc}", file=sys.stderr)
-            config = replace(config, eval_every=0, keep_best=None, keep_best_min_accuracy=0.0)
+            config = config.without_scoring()
     if config.keep_best == "fid_a" and (validation is None or not validation.single_person):
         raise UsageError(
             "--keep-best fid_a: FID^a needs several persons; this run has one"

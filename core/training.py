@@ -193,6 +193,11 @@ class TrainingConfig:
         """The model kind's published settings (lr, betas, batch size...), then ``fields``."""
         return cls(**{**get_kind(model).training, **fields})
 
+    def without_scoring(self) -> TrainingConfig:
+        """This config with the in-training scores off, and with them what depends on them
+        (keep-best and its accuracy floor)."""
+        return replace(self, eval_every=0, keep_best=None, keep_best_min_accuracy=0.0)
+
 
 # Runs saved before `d_filter_norm` existed trained their discriminator with this one.
 LEGACY_FILTER_NORM = "stack"
