@@ -494,6 +494,11 @@ def _validation_text(v: dict) -> str:
             if "val_closest_pair_ratio" in v
             else ""
         )
+        + (
+            f", Diversity ×{v['val_diversity_ratio']:.2f} of real"
+            if "val_diversity_ratio" in v
+            else ""
+        )
         + f" ({v['eval_seconds']:.1f} s)"
     )
 

@@ -10,7 +10,10 @@ statistics, so two scores of a run differ only because the weights did. With a
 single-person recogniser it also scores FID^a: per-person features max-pooled over persons,
 as `core.evaluation` does, the measure the 3–5-person models are judged by. For several
 persons it also logs the closest-pair ratio of `core.person_separation` (generated over
-validation windows), which falls towards 0 when persons are drawn on top of each other.
+validation windows), which falls towards 0 when persons are drawn on top of each other,
+and for any person count the diversity ratio (Diversity of the generated features over that
+of the validation windows, `core.metrics.diversity`), which falls when samples collapse
+towards a few motions.
 """
 
 from __future__ import annotations
@@ -23,7 +26,13 @@ import torch
 
 from core.data.cache import read_manifest, resolve_cache_spec
 from core.data.dataset import MotionDataset, load_dataset, synthetic_dataset
-from core.metrics import accuracy, fid_per_class, frechet_distance, max_pool_persons
+from core.metrics import (
+    accuracy,
+    diversity,
+    fid_per_class,
+    frechet_distance,
+    max_pool_persons,
+)
 from core.person_separation import limb_closest_pair_distances
 from core.prior import GaussianProcessPrior
 from core.recognition import (
@@ -64,6 +73,8 @@ class ValidationScores:
     # several persons: median closest-pair distance, generated over real (near 0: persons
     # drawn on top of each other; `core.person_separation`)
     closest_pair_ratio: float | None = None
+    # Diversity of the generated features over the validation windows' (near 0: collapse)
+    diversity_ratio: float | None = None
 
     def to_dict(self) -> dict:
         row = {
@@ -76,6 +87,8 @@ class ValidationScores:
             row["val_fid_a"] = self.fid_a
         if self.closest_pair_ratio is not None:
             row["val_closest_pair_ratio"] = self.closest_pair_ratio
+        if self.diversity_ratio is not None:
+            row["val_diversity_ratio"] = self.diversity_ratio
         return row
 
 
@@ -184,6 +197,11 @@ class ValidationScorer:
         del self._real_windows  # kept only until they are recognised
         return features, aggregated
 
+    @cached_property
+    def real_diversity(self) -> float:
+        """Diversity of the validation windows' recogniser features (evaluate's pairs)."""
+        return diversity(self.real_statistics[0]).mean
+
     @torch.no_grad()
     def score(self, generator: torch.nn.Module, iteration: int) -> ValidationScores:
         """Score ``generator`` (left in the mode it was in) on the fixed latents."""
@@ -216,6 +234,9 @@ class ValidationScorer:
         if self._body is not None and self.real_closest_pair > 0:
             generated_median = np.median(limb_closest_pair_distances(generated, *self._body))
             ratio = float(generated_median) / self.real_closest_pair
+        spread = None
+        if self.real_diversity > 0:
+            spread = diversity(features).mean / self.real_diversity
         return ValidationScores(
             iteration=int(iteration),
             accuracy=accuracy(logits.argmax(1), self.labels),
@@ -223,6 +244,7 @@ class ValidationScorer:
             fid_m=fid_m,
             fid_a=fid_a,
             closest_pair_ratio=ratio,
+            diversity_ratio=spread,
         )
 
 

@@ -294,7 +294,8 @@ def test_validation_scores_are_plotted_live_and_from_a_resumed_log(panel) -> Non
     step = dict(total=10, d_loss=1.0, g_loss=0.5, d_real=0.1, d_fake=-0.1, seconds=0.1)
     scores = {"iteration": 2, "val_accuracy": 0.5, "val_fid_w": 3.0, "val_fid_m": 4.0,
               "raw_val_accuracy": 0.4, "raw_val_fid_w": 5.0, "raw_val_fid_m": 6.0,
-              "val_fid_a": 7.0, "val_closest_pair_ratio": 0.25}  # fmt: skip
+              "val_fid_a": 7.0, "val_closest_pair_ratio": 0.25,
+              "val_diversity_ratio": 0.75}  # fmt: skip
     panel._on_progress(Progress(1, **step))
     panel._on_progress(Progress(2, validation=scores, **step))
     panel.refresh_plots()
@@ -303,13 +304,11 @@ def test_validation_scores_are_plotted_live_and_from_a_resumed_log(panel) -> Non
     assert list(accuracy) == [50.0]
     assert panel.series["val_fid_a"] == ([2.0], [7.0])  # several persons: FID^a beside FID_w
     assert panel.point_count("val_fid_a") == 1 and panel.point_count("raw_val_fid_a") == 0
-    assert panel.series["val_closest_pair_ratio"] == ([2.0], [0.25])  # its own plot
-    assert panel.point_count("val_closest_pair_ratio") == 1
-    assert not panel.plots["pairs"].isHidden()
-    panel.persons_box.setCurrentIndex(panel.persons_box.findData(1))
-    assert panel.plots["pairs"].isHidden()  # one person: no pair to plot
-    panel.persons_box.setCurrentIndex(panel.persons_box.findData(2))
-    assert not panel.plots["pairs"].isHidden()
+    assert panel.series["val_closest_pair_ratio"] == ([2.0], [0.25])  # the ratios' plot
+    assert panel.series["val_diversity_ratio"] == ([2.0], [0.75])
+    ratios = panel.plots["ratios"].getPlotItem()
+    assert panel.curves["val_diversity_ratio"] in ratios.listDataItems()
+    assert panel.curves["val_closest_pair_ratio"] in ratios.listDataItems()
     panel.clear_plots()
     for row in ({"iteration": 1, **step}, scores):  # the lines of metrics.jsonl
         panel._append(row["iteration"], row, rate=None)

@@ -55,14 +55,16 @@ def test_a_several_person_run_draws_fid_a_beside_fid_w(tmp_path, drawn):
     assert drawn["b"] == [9.0, 3.0]  # FID_w, drawn after Accuracy under the same label
 
 
-def test_a_several_person_run_draws_its_closest_pair_ratio_in_a_fifth_panel(tmp_path, drawn):
+def test_the_diversity_and_closest_pair_ratios_are_drawn_in_a_fifth_panel(tmp_path, drawn):
     scored = _log(tmp_path / "b", True)
     for row in scored:
         if "val_fid_w" in row:
             row["val_closest_pair_ratio"] = row["val_accuracy"] / 2
+            row["val_diversity_ratio"] = row["val_accuracy"] * 2
     plot_runs({"b": _log(tmp_path / "c", True)}, tmp_path / "four.png", window=2)
     drawn.clear()  # only the five-panel figure's lines
     plot_runs({"b": scored}, tmp_path / "five.png", window=2)
     assert drawn["b closest pair"] == [0.2, 0.35]
+    assert drawn["b Diversity"] == [0.8, 1.4]
     with Image.open(tmp_path / "four.png") as a, Image.open(tmp_path / "five.png") as b:
         assert b.width > 1.15 * a.width and a.height == b.height

@@ -52,7 +52,39 @@ def test_a_recognisable_generator_scores_better_than_noise(scorer_and_data):
     assert good.iteration == 7 and good.accuracy > 0.9 and bad.accuracy < 0.5
     assert good.fid_w < bad.fid_w / 5 and good.fid_m < bad.fid_m
     assert scorer.score(WindowsGenerator(other), iteration=7) == good  # fixed latents
-    assert set(good.to_dict()) == {"iteration", "val_accuracy", "val_fid_w", "val_fid_m"}
+    assert set(good.to_dict()) == {
+        "iteration", "val_accuracy", "val_fid_w", "val_fid_m", "val_diversity_ratio"
+    }  # fmt: skip
+
+
+class OneWindowGenerator(nn.Module):
+    """A collapsed generator: the same real window whatever the latent and the class."""
+
+    def __init__(self, dataset) -> None:
+        super().__init__()
+        windows, _, _ = clip_windows(dataset)
+        self.window = windows[0]
+        self.scale = nn.Parameter(torch.ones(()))
+
+    def forward(self, z: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        return self.window.expand(len(z), *self.window.shape) * self.scale
+
+
+def test_the_diversity_ratio_is_near_one_for_real_clips_and_zero_for_one_motion(
+    scorer_and_data,
+):
+    scorer, validation, other = scorer_and_data
+    good = scorer.score(WindowsGenerator(other), iteration=1)
+    assert 0.7 < good.diversity_ratio < 1.3
+    # independently: the mean distance over all pairs of the validation windows' features
+    # (the scorer samples 200 pairs 20 times; the two agree to a few per cent)
+    features = torch.as_tensor(scorer.real_statistics[0], dtype=torch.float64)
+    distances = torch.cdist(features, features)
+    n = len(features)
+    assert scorer.real_diversity == pytest.approx(distances.sum().item() / (n * (n - 1)), rel=0.1)
+    collapsed = scorer.score(OneWindowGenerator(other), iteration=1)
+    assert collapsed.diversity_ratio == pytest.approx(0.0, abs=1e-6)
+    assert good.to_dict()["val_diversity_ratio"] == good.diversity_ratio
 
 
 def test_the_generator_mode_is_restored(scorer_and_data):

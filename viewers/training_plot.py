@@ -12,6 +12,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 from core import checkpoint  # noqa: E402
 from core.atomic import atomic_path  # noqa: E402
 
+# the ratios of the fifth panel: key → (label, line style)
+_RATIOS = {
+    "val_diversity_ratio": ("Diversity", "o-"),
+    "val_closest_pair_ratio": ("closest pair", "s:"),
+}
+
 
 def read_metrics(path: str | os.PathLike) -> list[dict]:
     """The log lines of a run folder (or of a ``metrics.jsonl`` file), a torn last line
@@ -33,14 +39,13 @@ def smooth(values: list[float], window: int) -> list[float]:
 def plot_runs(runs: dict[str, list[dict]], out: str | os.PathLike, window: int = 10) -> None:
     """Losses and D(real) / D(fake), one line per run and quantity; with a third and fourth
     panel (validation Accuracy and FID_w, the raw weights dashed where they were scored too,
-    FID^a dotted for several persons) when a run logged validation scores, and a fifth (the
-    closest pair of persons, generated over real) when a several-person run logged it."""
+    FID^a dotted for several persons) when a run logged validation scores, and a fifth
+    (generated over real: the Diversity and, for several persons, the closest pair) when a
+    run logged either."""
     steps = {name: [r for r in rows if "d_loss" in r] for name, rows in runs.items()}
     scored = {name: [r for r in rows if "val_fid_w" in r] for name, rows in runs.items()}
-    apart = {
-        name: [r for r in rows if "val_closest_pair_ratio" in r] for name, rows in runs.items()
-    }
-    panels = (4 + any(apart.values())) if any(scored.values()) else 2
+    ratios = {name: [r for r in rows if _RATIOS.keys() & r.keys()] for name, rows in runs.items()}
+    panels = (4 + any(ratios.values())) if any(scored.values()) else 2
     fig, axes = plt.subplots(1, panels, figsize=(5.5 * panels, 4), dpi=110)
     losses, scores = axes[0], axes[1]
     for name, rows in steps.items():
@@ -71,15 +76,15 @@ def plot_runs(runs: dict[str, list[dict]], out: str | os.PathLike, window: int =
         accuracy.set(title="validation Accuracy (%)", xlabel="iteration", ylim=(0, 100))
         fid.set(title="validation FID", xlabel="iteration", yscale="log")
     if panels == 5:
-        pairs = axes[4]
-        for name, rows in apart.items():
-            if rows:
-                pairs.plot([r["iteration"] for r in rows],
-                           [r["val_closest_pair_ratio"] for r in rows], "o-", ms=3,
-                           label=f"{name} closest pair")  # fmt: skip
-        pairs.axhline(1.0, color="grey", lw=0.8)  # as far apart as real persons
-        pairs.set(title="closest pair of persons, generated / real", xlabel="iteration",
-                  ylim=(0, None))  # fmt: skip
+        ratio = axes[4]
+        for name, rows in ratios.items():
+            for key, (what, style) in _RATIOS.items():
+                logged = [r for r in rows if key in r]
+                if logged:
+                    ratio.plot([r["iteration"] for r in logged], [r[key] for r in logged],
+                               style, ms=3, label=f"{name} {what}")  # fmt: skip
+        ratio.axhline(1.0, color="grey", lw=0.8)  # as varied / as far apart as real
+        ratio.set(title="generated / real", xlabel="iteration", ylim=(0, None))
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)

@@ -87,9 +87,12 @@ _CURVES = {  # key: (plot, label, colour, dashed)
     "raw_val_fid_w": ("fid", "raw weights", "#D55E00", True),
     "val_fid_a": ("fid", "FID^a, sampling weights", "#009E73", False),  # several persons
     "raw_val_fid_a": ("fid", "FID^a, raw weights", "#CC79A7", True),
-    # several persons: median closest pair, generated / real (core.person_separation)
-    "val_closest_pair_ratio": ("pairs", "sampling weights", "#0072B2", False),
-    "raw_val_closest_pair_ratio": ("pairs", "raw weights", "#D55E00", True),
+    # generated / real: Diversity of the recogniser features (core.validation) and, for
+    # several persons, the median closest pair (core.person_separation)
+    "val_diversity_ratio": ("ratios", "Diversity", "#0072B2", False),
+    "raw_val_diversity_ratio": ("ratios", "Diversity, raw weights", "#D55E00", True),
+    "val_closest_pair_ratio": ("ratios", "closest pair", "#009E73", False),
+    "raw_val_closest_pair_ratio": ("ratios", "closest pair, raw weights", "#CC79A7", True),
 }
 LOGGED_KEYS = tuple(k for k in _CURVES if k != "rate")  # from metrics.jsonl; the rate is ours
 DEFAULT_EMA_DECAY = 0.0  # off until it is shown to help (docs/training.md)
@@ -238,7 +241,6 @@ class TrainingPanel(QWidget):
         self.plots = self._build_plots()
         for plot in self.plots.values():
             layout.addWidget(plot)
-        self._show_pair_plot()
         layout.addStretch(1)
 
         self._plot_timer = QTimer(self, singleShot=True, interval=PLOT_INTERVAL_MS)
@@ -422,7 +424,7 @@ class TrainingPanel(QWidget):
             ("rate", "iterations/s"),
             ("accuracy", "validation Accuracy (%)"),
             ("fid", "validation FID_w"),
-            ("pairs", "closest pair of persons, generated / real"),  # several persons only
+            ("ratios", "generated / real: Diversity, closest pair of persons"),
         ):
             plot = pg.PlotWidget(self, background="w", title=title)
             plot.setFixedHeight(150)
@@ -433,7 +435,7 @@ class TrainingPanel(QWidget):
                 plot.addLegend(offset=(-5, 5))
             if name == "fid":
                 plot.setLogMode(y=True)
-            if name == "pairs":  # 1: as far apart as real persons; near 0: one drawn twice
+            if name == "ratios":  # 1: as varied / as far apart as real; near 0: collapse
                 plot.addItem(pg.InfiniteLine(1.0, angle=0, pen=pg.mkPen("#909090")))
             plots[name] = plot
         self.curves: dict[str, pg.PlotDataItem] = {}
@@ -521,7 +523,6 @@ class TrainingPanel(QWidget):
             return
         idle = self.controller.status == TrainingStatus.IDLE
         single = (self.persons_box.currentData() or 1) == 1
-        self._show_pair_plot()
         pe = self.switch_widgets["positional_encoding"]
         item = pe.model().item(pe.findData("independent"))
         item.setEnabled(not single)
@@ -541,11 +542,6 @@ class TrainingPanel(QWidget):
         """A discriminator warm-up is asked for and the model kind has a discriminator."""
         return bool(self.warmup_spin.value()) and self._has_discriminator()
 
-    def _show_pair_plot(self) -> None:
-        """The closest-pair plot for several persons only (one person: no pair)."""
-        if hasattr(self, "plots"):
-            self.plots["pairs"].setVisible((self.persons_box.currentData() or 1) > 1)
-
     def start(self, resume: bool = False) -> bool:
         """Start a new run (or resume the folder's); errors are reported. Returns whether
         training started."""
@@ -559,7 +555,6 @@ class TrainingPanel(QWidget):
             return False
         self.settings.training_folder = str(request.out_dir)
         _quietly_set(self.persons_box, self.persons_box.findData(request.persons))
-        self._show_pair_plot()
         self.clear_plots()
         self.total = request.iterations
         return True
