@@ -393,6 +393,11 @@ def _add_train_arguments(t: argparse.ArgumentParser) -> None:
                          help="with --keep-best: pass over weights whose validation Accuracy "
                          "is below A (a fraction, e.g. 0.9) while any has reached it "
                          "(default 0); --resume keeps the run's own unless given")  # fmt: skip
+    quality.add_argument("--keep-best-diversity-within", type=float, default=None, metavar="F",
+                         help="with --keep-best: pass over weights whose validation Diversity "
+                         "is more than F (a fraction, e.g. 0.15) from the real one while any "
+                         "is within it (default 0: no band); --resume keeps the run's own "
+                         "unless given")  # fmt: skip
     quality.add_argument("--recognizer", default="default",
                          help="recogniser for the scores: 'default' or a file")  # fmt: skip
     quality.add_argument("--validation", default="auto", metavar="SPEC",
@@ -543,12 +548,15 @@ def _training_config(args: argparse.Namespace, kind, saved: dict, training_field
     keep_best = own(args.keep_best, "keep_best", None) if eval_every else args.keep_best
     if keep_best and not eval_every:
         raise UsageError("--keep-best needs --eval-every > 0")
-    min_accuracy = own(args.keep_best_min_accuracy, "keep_best_min_accuracy", 0.0)
-    if args.keep_best_min_accuracy is not None and not 0.0 <= min_accuracy <= 1.0:
-        raise UsageError(f"--keep-best-min-accuracy {min_accuracy}: a fraction in [0, 1]")
-    if args.keep_best_min_accuracy and not keep_best:
-        raise UsageError("--keep-best-min-accuracy needs --keep-best")
-    min_accuracy = min_accuracy if keep_best else 0.0
+    filters = {}  # keep-best's accuracy floor and diversity band: fractions, with keep-best
+    for field in ("keep_best_min_accuracy", "keep_best_diversity_within"):
+        flag, given = "--" + field.replace("_", "-"), getattr(args, field)
+        value = own(given, field, 0.0)
+        if given is not None and not 0.0 <= value <= 1.0:
+            raise UsageError(f"{flag} {value}: a fraction in [0, 1]")
+        if given and not keep_best:
+            raise UsageError(f"{flag} needs --keep-best")
+        filters[field] = value if keep_best else 0.0
     if args.seed is not None and args.seed != saved.get("seed", args.seed):
         raise UsageError(f"--seed {args.seed}: the run in {out} has --seed {saved['seed']}")
     filter_norm = training_fields.get("d_filter_norm") or saved.get("d_filter_norm")
@@ -574,7 +582,7 @@ def _training_config(args: argparse.Namespace, kind, saved: dict, training_field
         eval_per_class=own(args.eval_per_class, "eval_per_class", 20),
         eval_raw=args.eval_raw or saved.get("eval_raw", False),
         keep_best=keep_best,
-        keep_best_min_accuracy=min_accuracy,
+        **filters,
         d_warmup=own(args.d_warmup, "d_warmup", 0),
         init_generator=saved.get("init_generator"),  # a resumed run's, for the record
         init_generator_sha256=saved.get("init_generator_sha256"),

@@ -134,6 +134,9 @@ class TrainingConfig:
     # keep-best passes over weights whose validation Accuracy is below this fraction while
     # any score has reached it (0: no floor); the acceptance bars ask for both Accuracy and FID
     keep_best_min_accuracy: float = 0.0
+    # likewise for weights whose validation diversity ratio (generated over real) is more than
+    # this fraction away from 1 (0: no band); the bars ask for Diversity within 15 % of real
+    keep_best_diversity_within: float = 0.0
     # the model file G started from (`start_from`; None: random init) and its weights' sha256
     init_generator: str | None = None
     init_generator_sha256: str | None = None
@@ -168,6 +171,13 @@ class TrainingConfig:
             )
         if self.keep_best_min_accuracy and not self.keep_best:
             raise ValueError("keep_best_min_accuracy needs keep_best (the scores it filters)")
+        if not 0.0 <= self.keep_best_diversity_within <= 1.0:
+            raise ValueError(
+                "keep_best_diversity_within must be in [0, 1], got "
+                f"{self.keep_best_diversity_within}"
+            )
+        if self.keep_best_diversity_within and not self.keep_best:
+            raise ValueError("keep_best_diversity_within needs keep_best (the scores it filters)")
         if self.d_filter_norm not in ("per-joint", "stack"):
             raise ValueError(
                 f"d_filter_norm must be 'per-joint' or 'stack', got {self.d_filter_norm!r}"
@@ -195,8 +205,14 @@ class TrainingConfig:
 
     def without_scoring(self) -> TrainingConfig:
         """This config with the in-training scores off, and with them what depends on them
-        (keep-best and its accuracy floor)."""
-        return replace(self, eval_every=0, keep_best=None, keep_best_min_accuracy=0.0)
+        (keep-best, its accuracy floor and its diversity band)."""
+        return replace(
+            self,
+            eval_every=0,
+            keep_best=None,
+            keep_best_min_accuracy=0.0,
+            keep_best_diversity_within=0.0,
+        )
 
 
 # Runs saved before `d_filter_norm` existed trained their discriminator with this one.
@@ -714,14 +730,19 @@ class Trainer:
     def _rank(self, scores: dict) -> tuple[float, ...]:
         """Higher is better, by ``keep_best`` (accuracy: ties broken by the lower FID_w),
         after the persons being apart (`MIN_CLOSEST_PAIR_RATIO`; one person always is), then
-        the Accuracy reaching ``keep_best_min_accuracy``."""
+        the Accuracy reaching ``keep_best_min_accuracy``, then the diversity ratio within
+        ``keep_best_diversity_within`` of 1 (scores without a ratio, from older runs, are not
+        within a band; without a band, every score is)."""
         apart = float(scores.get("val_closest_pair_ratio", 1.0) >= MIN_CLOSEST_PAIR_RATIO)
         accurate = float(scores["val_accuracy"] >= self.config.keep_best_min_accuracy)
+        band = self.config.keep_best_diversity_within
+        ratio = scores.get("val_diversity_ratio")
+        varied = float(not band or (ratio is not None and abs(ratio - 1.0) <= band))
         if self.config.keep_best == "accuracy":
-            return (apart, accurate, scores["val_accuracy"], -scores["val_fid_w"])
+            return (apart, accurate, varied, scores["val_accuracy"], -scores["val_fid_w"])
         if self.config.keep_best == "fid_a":
-            return (apart, accurate, -scores["val_fid_a"])
-        return (apart, accurate, -scores["val_fid_w"])
+            return (apart, accurate, varied, -scores["val_fid_a"])
+        return (apart, accurate, varied, -scores["val_fid_w"])
 
     def _save_best(
         self, row: dict, scores: ValidationScores, weights: torch.nn.Module, which: str
@@ -737,7 +758,8 @@ class Trainer:
         save_model(folder / "model", weights, info)
         self.best = kept
         best = {"iteration": self.iteration, "keep_best": self.config.keep_best,
-                "min_accuracy": self.config.keep_best_min_accuracy, "weights": which,
+                "min_accuracy": self.config.keep_best_min_accuracy,
+                "diversity_within": self.config.keep_best_diversity_within, "weights": which,
                 "kept": kept, "scores": row}  # fmt: skip
         write_text_atomic(folder / "best.json", json.dumps(best, indent=2) + "\n")
 

@@ -157,7 +157,7 @@ def test_weights_that_draw_a_person_twice_are_not_kept_while_others_keep_them_ap
     resumed = make_trainer(tmp_path, iterations=2, dataset=training, validation=validation,
                            eval_every=2, eval_per_class=2, keep_best="fid_w")  # fmt: skip
     resumed.resume()
-    assert resumed._rank(resumed.best) == (1.0, 1.0, -7.0)
+    assert resumed._rank(resumed.best) == (1.0, 1.0, 1.0, -7.0)
 
 
 def test_an_accuracy_floor_passes_over_inaccurate_weights_while_others_reach_it(
@@ -187,11 +187,64 @@ def test_an_accuracy_floor_passes_over_inaccurate_weights_while_others_reach_it(
     # resumed under a higher floor, the kept weights no longer reach it
     resumed = make_trainer(tmp_path, iterations=2, **{**settings, "keep_best_min_accuracy": 0.95})
     resumed.resume()
-    assert resumed._rank(resumed.best) == (1.0, 0.0, -7.0)
+    assert resumed._rank(resumed.best) == (1.0, 0.0, 1.0, -7.0)
     with pytest.raises(ValueError, match=r"keep_best_min_accuracy must be in \[0, 1\], got 1.5"):
         TrainingConfig(eval_every=2, keep_best="fid_w", keep_best_min_accuracy=1.5)
     with pytest.raises(ValueError, match="keep_best_min_accuracy needs keep_best"):
         TrainingConfig(eval_every=2, keep_best_min_accuracy=0.9)
+
+
+def test_a_diversity_band_passes_over_weights_too_narrow_or_too_wide(tmp_path, synthetic_run_data):
+    training, validation = synthetic_run_data
+    settings = dict(dataset=training, validation=validation, eval_every=2, eval_per_class=2,
+                    keep_best="fid_w", keep_best_diversity_within=0.15)  # fmt: skip
+    trainer = make_trainer(tmp_path, iterations=2, **settings)
+    for _ in trainer.steps():
+        pass
+    trainer.best = None
+
+    def kept_after(ratio: float | None, fid_w: float, iteration: int) -> int:
+        trainer.iteration = iteration
+        scores = ValidationScores(iteration, 1.0, fid_w, 9.0, diversity_ratio=ratio)
+        trainer.scorer.score = lambda g, i: scores
+        trainer.validate()
+        return json.loads((tmp_path / BEST / "best.json").read_text())["iteration"]
+
+    assert kept_after(0.5, 8.0, 10) == 10  # nothing better yet: kept, though too narrow
+    assert kept_after(1.3, 7.0, 15) == 15  # both outside the band: the lower FID wins
+    assert kept_after(0.86, 9.0, 20) == 20  # within the band beats outside, whatever the FID
+    assert kept_after(0.7, 1.0, 30) == 20  # a far lower FID, too narrow: not kept
+    assert kept_after(1.2, 1.0, 35) == 20  # too wide: not kept either
+    assert kept_after(1.15, 8.5, 40) == 40  # at the bound, and a lower FID
+    best = json.loads((tmp_path / BEST / "best.json").read_text())
+    assert best["diversity_within"] == 0.15 and best["kept"]["val_diversity_ratio"] == 1.15
+    # a kept row of an older run (no ratio) is not known to be within a band, and without a
+    # band every row is
+    assert trainer._rank({"val_accuracy": 1.0, "val_fid_w": 2.0}) == (1.0, 1.0, 0.0, -2.0)
+    plain = make_trainer(tmp_path / "plain", iterations=2, **{**settings,
+                         "keep_best_diversity_within": 0.0})  # fmt: skip
+    assert plain._rank({"val_accuracy": 1.0, "val_fid_w": 2.0}) == (1.0, 1.0, 1.0, -2.0)
+    with pytest.raises(ValueError, match=r"keep_best_diversity_within must be in \[0, 1\]"):
+        TrainingConfig(eval_every=2, keep_best="fid_w", keep_best_diversity_within=-0.1)
+    with pytest.raises(ValueError, match="keep_best_diversity_within needs keep_best"):
+        TrainingConfig(eval_every=2, keep_best_diversity_within=0.15)
+    assert TrainingConfig(eval_every=2, keep_best="fid_w", keep_best_diversity_within=0.15,
+                          keep_best_min_accuracy=0.9).without_scoring() == TrainingConfig()  # fmt: skip
+
+
+def test_the_diversity_band_on_the_command_line(tmp_path, capsys):
+    base = ["train", "--data", "synthetic", "--persons", "1", "--iterations", "1",
+            "--out", str(tmp_path / "r")]  # fmt: skip
+    assert main([*base, "--keep-best-diversity-within", "0.15"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "error: --keep-best-diversity-within needs --keep-best"
+    )
+    assert main([*base, "--keep-best", "fid_w", "--keep-best-diversity-within", "15"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "error: --keep-best-diversity-within 15.0: a fraction in [0, 1]"
+    )
+    assert not (tmp_path / "r").exists()
+    assert "--keep-best-diversity-within F" in _train_help(capsys)
 
 
 def test_the_accuracy_floor_on_the_command_line(tmp_path, capsys):
