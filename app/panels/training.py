@@ -424,7 +424,7 @@ class TrainingPanel(QWidget):
             ("rate", "iterations/s"),
             ("accuracy", "validation Accuracy (%)"),
             ("fid", "validation FID_w"),
-            ("ratios", "generated / real: Diversity, closest pair of persons"),
+            ("ratios", "generated / real"),  # Diversity; closest pair (several persons)
         ):
             plot = pg.PlotWidget(self, background="w", title=title)
             plot.setFixedHeight(150)
@@ -703,7 +703,7 @@ class TrainingPanel(QWidget):
                 spin.setValue(settings[name])
         index = self.persons_box.findData(settings.get("persons"))
         if index >= 0:
-            self.persons_box.setCurrentIndex(index)  # `_update_switches` shows the pair plot
+            self.persons_box.setCurrentIndex(index)  # `_update_switches` enables the switches
 
     # --- controller → panel -------------------------------------------------------------
 
