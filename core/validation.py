@@ -234,9 +234,9 @@ class ValidationScorer:
         if self._body is not None and self.real_closest_pair > 0:
             generated_median = np.median(limb_closest_pair_distances(generated, *self._body))
             ratio = float(generated_median) / self.real_closest_pair
-        spread = None
+        diversity_ratio = None
         if self.real_diversity > 0:
-            spread = diversity(features).mean / self.real_diversity
+            diversity_ratio = diversity(features).mean / self.real_diversity
         return ValidationScores(
             iteration=int(iteration),
             accuracy=accuracy(logits.argmax(1), self.labels),
@@ -244,7 +244,7 @@ class ValidationScorer:
             fid_m=fid_m,
             fid_a=fid_a,
             closest_pair_ratio=ratio,
-            diversity_ratio=spread,
+            diversity_ratio=diversity_ratio,
         )
 
 

@@ -44,8 +44,8 @@ def plot_runs(runs: dict[str, list[dict]], out: str | os.PathLike, window: int =
     run logged either."""
     steps = {name: [r for r in rows if "d_loss" in r] for name, rows in runs.items()}
     scored = {name: [r for r in rows if "val_fid_w" in r] for name, rows in runs.items()}
-    ratios = {name: [r for r in rows if _RATIOS.keys() & r.keys()] for name, rows in runs.items()}
-    panels = (4 + any(ratios.values())) if any(scored.values()) else 2
+    with_ratios = any(_RATIOS.keys() & row.keys() for rows in runs.values() for row in rows)
+    panels = (4 + with_ratios) if any(scored.values()) else 2
     fig, axes = plt.subplots(1, panels, figsize=(5.5 * panels, 4), dpi=110)
     losses, scores = axes[0], axes[1]
     for name, rows in steps.items():
@@ -77,7 +77,7 @@ def plot_runs(runs: dict[str, list[dict]], out: str | os.PathLike, window: int =
         fid.set(title="validation FID", xlabel="iteration", yscale="log")
     if panels == 5:
         ratio = axes[4]
-        for name, rows in ratios.items():
+        for name, rows in runs.items():
             for key, (what, style) in _RATIOS.items():
                 logged = [r for r in rows if key in r]
                 if logged:
