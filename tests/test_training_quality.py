@@ -134,26 +134,38 @@ def test_the_raw_weights_are_kept_when_they_score_better(tmp_path, synthetic_run
         assert torch.equal(weights[key], value), key
 
 
-def test_weights_that_draw_a_person_twice_are_not_kept_while_others_keep_them_apart(
-    tmp_path, synthetic_run_data
-):
+def keep_best_probe(folder, synthetic_run_data, **config):
+    """A scored trainer with nothing kept yet, and ``kept_after(scores)``: the iteration that
+    best/ holds after a validation whose scores are ``scores`` (a `ValidationScores`)."""
     training, validation = synthetic_run_data
-    trainer = make_trainer(tmp_path, iterations=2, dataset=training, validation=validation,
-                           eval_every=2, eval_per_class=2, keep_best="fid_w")  # fmt: skip
+    trainer = make_trainer(folder, iterations=2, dataset=training, validation=validation,
+                           eval_every=2, eval_per_class=2, **config)  # fmt: skip
     for _ in trainer.steps():
         pass
     trainer.best = None
 
-    def kept_after(fid_w: float, ratio: float, iteration: int) -> int:
-        trainer.iteration = iteration
-        trainer.scorer.score = lambda g, i: ValidationScores(i, 0.5, fid_w, 9.0, None, ratio)
+    def kept_after(scores: ValidationScores) -> int:
+        trainer.iteration = scores.iteration
+        trainer.scorer.score = lambda g, i: scores
         trainer.validate()
-        return json.loads((tmp_path / BEST / "best.json").read_text())["iteration"]
+        return json.loads((folder / BEST / "best.json").read_text())["iteration"]
+
+    return trainer, kept_after
+
+
+def test_weights_that_draw_a_person_twice_are_not_kept_while_others_keep_them_apart(
+    tmp_path, synthetic_run_data
+):
+    _, probe = keep_best_probe(tmp_path, synthetic_run_data, keep_best="fid_w")
+
+    def kept_after(fid_w: float, ratio: float, iteration: int) -> int:
+        return probe(ValidationScores(iteration, 0.5, fid_w, 9.0, None, ratio))
 
     assert kept_after(8.0, 0.1, 10) == 10  # nothing better yet: kept, though collapsed
     assert kept_after(9.0, 0.9, 20) == 20  # apart beats together, whatever the FID
     assert kept_after(1.0, 0.3, 30) == 20  # a far lower FID with a duplicate: not kept
     assert kept_after(7.0, 0.5, 40) == 40  # at the bound: apart, and a lower FID
+    training, validation = synthetic_run_data
     resumed = make_trainer(tmp_path, iterations=2, dataset=training, validation=validation,
                            eval_every=2, eval_per_class=2, keep_best="fid_w")  # fmt: skip
     resumed.resume()
@@ -163,19 +175,11 @@ def test_weights_that_draw_a_person_twice_are_not_kept_while_others_keep_them_ap
 def test_an_accuracy_floor_passes_over_inaccurate_weights_while_others_reach_it(
     tmp_path, synthetic_run_data
 ):
-    training, validation = synthetic_run_data
-    settings = dict(dataset=training, validation=validation, eval_every=2, eval_per_class=2,
-                    keep_best="fid_w", keep_best_min_accuracy=0.9)  # fmt: skip
-    trainer = make_trainer(tmp_path, iterations=2, **settings)
-    for _ in trainer.steps():
-        pass
-    trainer.best = None
+    settings = dict(keep_best="fid_w", keep_best_min_accuracy=0.9)
+    _, probe = keep_best_probe(tmp_path, synthetic_run_data, **settings)
 
     def kept_after(accuracy: float, fid_w: float, iteration: int) -> int:
-        trainer.iteration = iteration
-        trainer.scorer.score = lambda g, i: ValidationScores(i, accuracy, fid_w, 9.0)
-        trainer.validate()
-        return json.loads((tmp_path / BEST / "best.json").read_text())["iteration"]
+        return probe(ValidationScores(iteration, accuracy, fid_w, 9.0))
 
     assert kept_after(0.5, 8.0, 10) == 10  # nothing better yet: kept, though inaccurate
     assert kept_after(0.6, 7.5, 15) == 15  # both below the floor: the lower FID wins
@@ -185,7 +189,10 @@ def test_an_accuracy_floor_passes_over_inaccurate_weights_while_others_reach_it(
     best = json.loads((tmp_path / BEST / "best.json").read_text())
     assert best["min_accuracy"] == 0.9 and best["kept"]["val_accuracy"] == 0.9
     # resumed under a higher floor, the kept weights no longer reach it
-    resumed = make_trainer(tmp_path, iterations=2, **{**settings, "keep_best_min_accuracy": 0.95})
+    training, validation = synthetic_run_data
+    resumed = make_trainer(tmp_path, iterations=2, dataset=training, validation=validation,
+                           eval_every=2, eval_per_class=2,
+                           **{**settings, "keep_best_min_accuracy": 0.95})  # fmt: skip
     resumed.resume()
     assert resumed._rank(resumed.best) == (1.0, 0.0, 1.0, -7.0)
     with pytest.raises(ValueError, match=r"keep_best_min_accuracy must be in \[0, 1\], got 1.5"):
@@ -195,20 +202,12 @@ def test_an_accuracy_floor_passes_over_inaccurate_weights_while_others_reach_it(
 
 
 def test_a_diversity_band_passes_over_weights_too_narrow_or_too_wide(tmp_path, synthetic_run_data):
-    training, validation = synthetic_run_data
-    settings = dict(dataset=training, validation=validation, eval_every=2, eval_per_class=2,
-                    keep_best="fid_w", keep_best_diversity_within=0.15)  # fmt: skip
-    trainer = make_trainer(tmp_path, iterations=2, **settings)
-    for _ in trainer.steps():
-        pass
-    trainer.best = None
+    trainer, probe = keep_best_probe(
+        tmp_path, synthetic_run_data, keep_best="fid_w", keep_best_diversity_within=0.15
+    )
 
     def kept_after(ratio: float | None, fid_w: float, iteration: int) -> int:
-        trainer.iteration = iteration
-        scores = ValidationScores(iteration, 1.0, fid_w, 9.0, diversity_ratio=ratio)
-        trainer.scorer.score = lambda g, i: scores
-        trainer.validate()
-        return json.loads((tmp_path / BEST / "best.json").read_text())["iteration"]
+        return probe(ValidationScores(iteration, 1.0, fid_w, 9.0, diversity_ratio=ratio))
 
     assert kept_after(0.5, 8.0, 10) == 10  # nothing better yet: kept, though too narrow
     assert kept_after(1.3, 7.0, 15) == 15  # both outside the band: the lower FID wins
@@ -221,8 +220,7 @@ def test_a_diversity_band_passes_over_weights_too_narrow_or_too_wide(tmp_path, s
     # a kept row of an older run (no ratio) is not known to be within a band, and without a
     # band every row is
     assert trainer._rank({"val_accuracy": 1.0, "val_fid_w": 2.0}) == (1.0, 1.0, 0.0, -2.0)
-    plain = make_trainer(tmp_path / "plain", iterations=2, **{**settings,
-                         "keep_best_diversity_within": 0.0})  # fmt: skip
+    plain = make_trainer(tmp_path / "plain", iterations=2, eval_every=2, keep_best="fid_w")
     assert plain._rank({"val_accuracy": 1.0, "val_fid_w": 2.0}) == (1.0, 1.0, 1.0, -2.0)
     with pytest.raises(ValueError, match=r"keep_best_diversity_within must be in \[0, 1\]"):
         TrainingConfig(eval_every=2, keep_best="fid_w", keep_best_diversity_within=-0.1)
