@@ -504,6 +504,11 @@ def _validation_text(v: dict) -> str:
             if "val_diversity_ratio" in v
             else ""
         )
+        + (
+            f", worst class {v['val_worst_class']} {100 * v['val_worst_class_accuracy']:.1f} %"
+            if "val_worst_class" in v
+            else ""
+        )
         + f" ({v['eval_seconds']:.1f} s)"
     )
 

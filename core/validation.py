@@ -32,6 +32,7 @@ from core.metrics import (
     fid_per_class,
     frechet_distance,
     max_pool_persons,
+    per_class_accuracy,
 )
 from core.person_separation import limb_closest_pair_distances
 from core.prior import GaussianProcessPrior
@@ -75,6 +76,9 @@ class ValidationScores:
     closest_pair_ratio: float | None = None
     # Diversity of the generated features over the validation windows' (near 0: collapse)
     diversity_ratio: float | None = None
+    # the class whose samples the recogniser recognised least often, and that accuracy
+    worst_class: str | None = None
+    worst_class_accuracy: float | None = None
 
     def to_dict(self) -> dict:
         row = {
@@ -89,6 +93,9 @@ class ValidationScores:
             row["val_closest_pair_ratio"] = self.closest_pair_ratio
         if self.diversity_ratio is not None:
             row["val_diversity_ratio"] = self.diversity_ratio
+        if self.worst_class is not None:
+            row["val_worst_class"] = self.worst_class
+            row["val_worst_class_accuracy"] = self.worst_class_accuracy
         return row
 
 
@@ -154,6 +161,7 @@ class ValidationScorer:
         if per_class < 2:
             raise ValidationError(f"per_class must be ≥ 2, got {per_class}")
         self.recognizer, self.batch_size = recognizer, batch_size
+        self.class_names = validation.class_names
         classes = validation.num_classes
         self.labels = np.repeat(np.arange(classes), per_class)
         draws = [
@@ -234,17 +242,23 @@ class ValidationScorer:
         if self._body is not None and self.real_closest_pair > 0:
             generated_median = np.median(limb_closest_pair_distances(generated, *self._body))
             ratio = float(generated_median) / self.real_closest_pair
+        predictions = logits.argmax(1)
+        worst, worst_accuracy = min(
+            per_class_accuracy(predictions, self.labels).items(), key=lambda item: item[1]
+        )  # the first such class on ties
         diversity_ratio = None
         if self.real_diversity > 0:
             diversity_ratio = diversity(features).mean / self.real_diversity
         return ValidationScores(
             iteration=int(iteration),
-            accuracy=accuracy(logits.argmax(1), self.labels),
+            accuracy=accuracy(predictions, self.labels),
             fid_w=frechet_distance(features, real_features, warn_singular=False),
             fid_m=fid_m,
             fid_a=fid_a,
             closest_pair_ratio=ratio,
             diversity_ratio=diversity_ratio,
+            worst_class=self.class_names[worst],
+            worst_class_accuracy=worst_accuracy,
         )
 
 

@@ -295,7 +295,8 @@ def test_validation_scores_are_plotted_live_and_from_a_resumed_log(panel) -> Non
     scores = {"iteration": 2, "val_accuracy": 0.5, "val_fid_w": 3.0, "val_fid_m": 4.0,
               "raw_val_accuracy": 0.4, "raw_val_fid_w": 5.0, "raw_val_fid_m": 6.0,
               "val_fid_a": 7.0, "val_closest_pair_ratio": 0.25,
-              "val_diversity_ratio": 0.75}  # fmt: skip
+              "val_diversity_ratio": 0.75, "val_worst_class": "kick",
+              "val_worst_class_accuracy": 0.25}  # fmt: skip
     panel._on_progress(Progress(1, **step))
     panel._on_progress(Progress(2, validation=scores, **step))
     panel.refresh_plots()
@@ -306,6 +307,9 @@ def test_validation_scores_are_plotted_live_and_from_a_resumed_log(panel) -> Non
     assert panel.point_count("val_fid_a") == 1 and panel.point_count("raw_val_fid_a") == 0
     assert panel.series["val_closest_pair_ratio"] == ([2.0], [0.25])  # the ratios' plot
     assert panel.series["val_diversity_ratio"] == ([2.0], [0.75])
+    assert panel.series["val_worst_class_accuracy"] == ([2.0], [25.0])  # per cent
+    accuracy_plot = panel.plots["accuracy"].getPlotItem()
+    assert panel.curves["val_worst_class_accuracy"] in accuracy_plot.listDataItems()
     ratios = panel.plots["ratios"].getPlotItem()
     assert panel.curves["val_diversity_ratio"] in ratios.listDataItems()
     assert panel.curves["val_closest_pair_ratio"] in ratios.listDataItems()

@@ -61,10 +61,12 @@ def test_the_diversity_and_closest_pair_ratios_are_drawn_in_a_fifth_panel(tmp_pa
         if "val_fid_w" in row:
             row["val_closest_pair_ratio"] = row["val_accuracy"] / 2
             row["val_diversity_ratio"] = row["val_accuracy"] * 2
+            row["val_worst_class_accuracy"] = row["val_accuracy"] / 4
     plot_runs({"b": _log(tmp_path / "c", True)}, tmp_path / "four.png", window=2)
     drawn.clear()  # only the five-panel figure's lines
     plot_runs({"b": scored}, tmp_path / "five.png", window=2)
     assert drawn["b closest pair"] == [0.2, 0.35]
     assert drawn["b Diversity"] == [0.8, 1.4]
+    assert drawn["b worst class"] == [10.0, 17.5]  # per cent, in the Accuracy panel
     with Image.open(tmp_path / "four.png") as a, Image.open(tmp_path / "five.png") as b:
         assert b.width > 1.15 * a.width and a.height == b.height

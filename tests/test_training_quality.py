@@ -366,3 +366,17 @@ def test_a_bad_fid_a_recogniser_file_is_a_usage_error(tmp_path, capsys):
     assert err.startswith("error: --eval-every:") and "broken.json" in err and "not found" in err
     assert len(err.splitlines()) == 1
     assert not (tmp_path / "r").exists()
+
+
+def test_the_training_log_prints_each_score_of_a_validation_row():
+    from cli.commands import _validation_text
+
+    row = ValidationScores(5, 0.5, 2.0, 3.0, 4.0, 0.9, 0.75, "kick", 0.16).to_dict()
+    assert _validation_text({**row, "eval_seconds": 1.25}) == (
+        "validation accuracy 50.0 %, FID_w 2.000, FID_m 3.000, FID^a 4.000, closest pair "
+        "×0.90 of real, Diversity ×0.75 of real, worst class kick 16.0 % (1.2 s)"
+    )
+    one_person = ValidationScores(5, 0.5, 2.0, 3.0).to_dict()
+    assert _validation_text({**one_person, "eval_seconds": 1.0}) == (
+        "validation accuracy 50.0 %, FID_w 2.000, FID_m 3.000 (1.0 s)"
+    )

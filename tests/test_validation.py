@@ -53,8 +53,32 @@ def test_a_recognisable_generator_scores_better_than_noise(scorer_and_data):
     assert good.fid_w < bad.fid_w / 5 and good.fid_m < bad.fid_m
     assert scorer.score(WindowsGenerator(other), iteration=7) == good  # fixed latents
     assert set(good.to_dict()) == {
-        "iteration", "val_accuracy", "val_fid_w", "val_fid_m", "val_diversity_ratio"
+        "iteration", "val_accuracy", "val_fid_w", "val_fid_m", "val_diversity_ratio",
+        "val_worst_class", "val_worst_class_accuracy",
     }  # fmt: skip
+
+
+class OneClassGenerator(nn.Module):
+    """Real windows, but those of class 0 whatever the class asked for."""
+
+    def __init__(self, dataset) -> None:
+        super().__init__()
+        self.inner = WindowsGenerator(dataset)
+        self.scale = self.inner.scale
+
+    def forward(self, z: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        return self.inner(z, torch.zeros_like(labels))
+
+
+def test_the_worst_class_is_the_one_the_recogniser_misses(scorer_and_data):
+    scorer, validation, other = scorer_and_data
+    good = scorer.score(WindowsGenerator(other), iteration=1)
+    assert good.worst_class in validation.class_names and good.worst_class_accuracy > 0.7
+    # every class made as class 0: class 0 recognised, the first other class never
+    one = scorer.score(OneClassGenerator(other), iteration=1)
+    assert (one.worst_class, one.worst_class_accuracy) == (validation.class_names[1], 0.0)
+    assert one.to_dict()["val_worst_class"] == validation.class_names[1]
+    assert one.accuracy == pytest.approx(1 / validation.num_classes, abs=0.05)
 
 
 class OneWindowGenerator(nn.Module):

@@ -39,7 +39,7 @@ def smooth(values: list[float], window: int) -> list[float]:
 def plot_runs(runs: dict[str, list[dict]], out: str | os.PathLike, window: int = 10) -> None:
     """Losses and D(real) / D(fake), one line per run and quantity; with a third and fourth
     panel (validation Accuracy and FID_w, the raw weights dashed where they were scored too,
-    FID^a dotted for several persons) when a run logged validation scores, and a fifth
+    the worst class's Accuracy and, for several persons, FID^a dotted) when a run logged validation scores, and a fifth
     (generated over real: the Diversity and, for several persons, the closest pair) when a
     run logged either."""
     steps = {name: [r for r in rows if "d_loss" in r] for name, rows in runs.items()}
@@ -61,6 +61,11 @@ def plot_runs(runs: dict[str, list[dict]], out: str | os.PathLike, window: int =
         for name, rows in scored.items():
             it = [r["iteration"] for r in rows]
             accuracy.plot(it, [100 * r["val_accuracy"] for r in rows], "o-", ms=3, label=name)
+            worst = [r for r in rows if "val_worst_class_accuracy" in r]  # since session 28
+            if worst:
+                accuracy.plot([r["iteration"] for r in worst],
+                              [100 * r["val_worst_class_accuracy"] for r in worst], "v:", ms=3,
+                              label=f"{name} worst class")  # fmt: skip
             fid.plot(it, [r["val_fid_w"] for r in rows], "o-", ms=3, label=name)
             raw = [r for r in rows if "raw_val_fid_w" in r]  # the raw weights, when scored
             if raw:

@@ -83,6 +83,8 @@ _CURVES = {  # key: (plot, label, colour, dashed)
     "rate": ("rate", "iterations/s", "#404040", False),
     "val_accuracy": ("accuracy", "sampling weights", "#0072B2", False),
     "raw_val_accuracy": ("accuracy", "raw weights", "#D55E00", True),
+    "val_worst_class_accuracy": ("accuracy", "worst class", "#009E73", False),
+    "raw_val_worst_class_accuracy": ("accuracy", "worst class, raw weights", "#CC79A7", True),
     "val_fid_w": ("fid", "sampling weights", "#0072B2", False),
     "raw_val_fid_w": ("fid", "raw weights", "#D55E00", True),
     "val_fid_a": ("fid", "FID^a, sampling weights", "#009E73", False),  # several persons
