@@ -47,6 +47,8 @@ from core.data.cache import file_sha256
 from core.data.dataset import MotionDataset
 from core.memorisation import memorisation_summary, nearest_training_distances
 from core.metrics import (
+    DIVERSITY_PAIRS,
+    MULTIMODALITY_PAIRS,
     accuracy,
     diversity,
     fid_per_class,
@@ -60,8 +62,6 @@ from core.person_separation import limb_closest_pair_distances, separation_summa
 from core.recognition import TrainedRecognizer, clip_windows, dataset_hash
 from core.representations import limbs_to_joints
 
-DIVERSITY_PAIRS = 200
-MULTIMODALITY_PAIRS = 20
 MEMORISATION_PER_CLASS = 20  # queries per class and set for the nearest-training-clip check
 
 # ``(stage, done, total)`` after each step of an evaluation: stage "generating" (samples),

@@ -206,7 +206,12 @@ def _distinct_pairs(rng: np.random.Generator, n: int, count: int) -> tuple[np.nd
     return first, second
 
 
-def diversity(features, pairs: int = 200, repeats: int = 20, seed: int = 0) -> Interval:
+# the protocol's pair counts (`core.evaluation`, and the in-training scores of `core.validation`)
+DIVERSITY_PAIRS = 200
+MULTIMODALITY_PAIRS = 20
+
+
+def diversity(features, pairs: int = DIVERSITY_PAIRS, repeats: int = 20, seed: int = 0) -> Interval:
     """Mean Euclidean distance of ``pairs`` random sample pairs, drawn ``repeats`` times."""
     x = _as_features("diversity", features)
     if pairs < 1 or repeats < 1:
@@ -220,7 +225,7 @@ def diversity(features, pairs: int = 200, repeats: int = 20, seed: int = 0) -> I
 
 
 def multimodality(
-    features, labels, pairs_per_class: int = 20, repeats: int = 20, seed: int = 0
+    features, labels, pairs_per_class: int = MULTIMODALITY_PAIRS, repeats: int = 20, seed: int = 0
 ) -> Interval:
     """Mean distance of ``pairs_per_class`` same-class pairs in every class, ``repeats`` times.
 

@@ -27,6 +27,7 @@ import torch
 from core.data.cache import read_manifest, resolve_cache_spec
 from core.data.dataset import MotionDataset, load_dataset, synthetic_dataset
 from core.metrics import (
+    DIVERSITY_PAIRS,
     accuracy,
     diversity,
     fid_per_class,
@@ -208,7 +209,7 @@ class ValidationScorer:
     @cached_property
     def real_diversity(self) -> float:
         """Diversity of the validation windows' recogniser features (evaluate's pairs)."""
-        return diversity(self.real_statistics[0]).mean
+        return diversity(self.real_statistics[0], DIVERSITY_PAIRS).mean
 
     @torch.no_grad()
     def score(self, generator: torch.nn.Module, iteration: int) -> ValidationScores:
@@ -248,7 +249,7 @@ class ValidationScorer:
         )  # the first such class on ties
         diversity_ratio = None
         if self.real_diversity > 0:
-            diversity_ratio = diversity(features).mean / self.real_diversity
+            diversity_ratio = diversity(features, DIVERSITY_PAIRS).mean / self.real_diversity
         return ValidationScores(
             iteration=int(iteration),
             accuracy=accuracy(predictions, self.labels),
