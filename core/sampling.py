@@ -180,6 +180,19 @@ def bake_spectral_norm(module: torch.nn.Module) -> torch.nn.Module:
     return prepare_for_sampling(module, "fast")
 
 
+def _build_with(kind, info: dict, state_dict: dict[str, torch.Tensor]) -> torch.nn.Module:
+    """A fresh ``kind`` model of ``info``'s config and body holding ``state_dict``."""
+    config = kind.config_from_dict(info[kind.config_key])
+    skeleton = Skeleton.from_dict(info["skeleton"])
+    skeleton = BUILTIN_SKELETONS.get(skeleton.name, skeleton)
+    rest = (info.get("extra") or {}).get("rest_joints")
+    body = Body.of(skeleton, info["bone_lengths"], rest)
+    with torch.random.fork_rng(devices=[]):  # the fresh weights are overwritten
+        generator = kind.build(config, body)
+    generator.load_state_dict(state_dict)
+    return generator
+
+
 class MotionSampler:
     """A loaded model (``generator``, of any kind) plus what is needed to produce `Motion`
     clips from it."""
@@ -244,15 +257,8 @@ class MotionSampler:
         except ValueError as exc:
             raise CheckpointError(f"{path}: {exc}") from None
         try:
-            config = kind.config_from_dict(info[kind.config_key])
-            skeleton = Skeleton.from_dict(info["skeleton"])
-            skeleton = BUILTIN_SKELETONS.get(skeleton.name, skeleton)
-            rest = (info.get("extra") or {}).get("rest_joints")
-            body = Body.of(skeleton, info["bone_lengths"], rest)
             check_config_fits(info[kind.config_key], tensors, str(path))  # before building
-            with torch.random.fork_rng(devices=[]):  # the fresh weights are overwritten
-                generator = kind.build(config, body)
-            generator.load_state_dict(tensors)
+            generator = _build_with(kind, info, tensors)
             for key in ("class_names", "skeleton", "fps", "bone_lengths"):
                 info[key]  # noqa: B018 - presence check
         except CheckpointError:
@@ -262,6 +268,12 @@ class MotionSampler:
                 f"{path}: model does not match its description ({one_line(exc)})"
             ) from None
         return cls(generator, info, source=str(path))
+
+    def with_weights(self, state_dict: dict[str, torch.Tensor], source: str = "") -> MotionSampler:
+        """The same model and description with other weights of it (e.g. a training
+        state's raw generator beside the averaged ones this sampler was loaded with)."""
+        return type(self)(_build_with(self.kind, self.info, state_dict), self.info, source,
+                          self.threads)  # fmt: skip
 
     @classmethod
     def load_default(cls, persons: int = 1) -> MotionSampler:

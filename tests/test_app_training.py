@@ -16,7 +16,7 @@ from PySide6.QtCore import QCoreApplication, QEvent
 from toy_data import SMALL_D_WIDTHS, small_generator_config, toy_dataset, write_toy_cache
 
 from app.main_window import MainWindow
-from app.panels.training import OPEN_CACHE, SYNTHETIC, TrainingPanel, format_duration
+from app.panels.training import _CURVES, OPEN_CACHE, SYNTHETIC, TrainingPanel, format_duration
 from app.settings import LabSettings
 from app.training import (
     TrainingController,
@@ -288,6 +288,26 @@ def test_kernels_and_precision_go_to_new_runs_only(panel) -> None:
     assert panel.request(resume=True).options == {}  # a resumed run keeps its own
 
 
+def curve_colour(key: str) -> tuple[int, int, int]:
+    pen = _CURVES[key][2]
+    return int(pen[1:3], 16), int(pen[3:5], 16), int(pen[5:7], 16)
+
+
+def pixels_near(plot, x: float, y: float, colour: tuple[int, int, int]) -> int:
+    """How many pixels within 4 of the data point ``(x, y)`` of ``plot`` (a PlotWidget), as
+    drawn now, are within 8 levels of ``colour``."""
+    import numpy as np
+    from PySide6.QtCore import QPointF
+    from PySide6.QtGui import QImage
+
+    image = plot.grab().toImage().convertToFormat(QImage.Format.Format_RGB888)
+    rows = np.frombuffer(image.constBits(), np.uint8).reshape(image.height(), -1)
+    rgb = rows[:, : image.width() * 3].reshape(image.height(), image.width(), 3).astype(int)
+    at = plot.mapFromScene(plot.getPlotItem().vb.mapViewToScene(QPointF(x, y)))
+    patch = rgb[max(at.y() - 4, 0) : at.y() + 5, max(at.x() - 4, 0) : at.x() + 5]
+    return int((np.abs(patch - np.array(colour)).max(-1) <= 8).sum())
+
+
 def test_validation_scores_are_plotted_live_and_from_a_resumed_log(panel) -> None:
     from core.training import Progress
 
@@ -313,7 +333,14 @@ def test_validation_scores_are_plotted_live_and_from_a_resumed_log(panel) -> Non
     ratios = panel.plots["ratios"].getPlotItem()
     assert panel.curves["val_diversity_ratio"] in ratios.listDataItems()
     assert panel.curves["val_closest_pair_ratio"] in ratios.listDataItems()
+    # one score so far: each weight set's point is drawn (a line of one point would not be),
+    # and nothing of its colour is there once the plots are cleared
+    drawn = [("accuracy", "val_accuracy", 50.0), ("accuracy", "raw_val_accuracy", 40.0),
+             ("ratios", "val_diversity_ratio", 0.75)]  # fmt: skip
+    with_point = [pixels_near(panel.plots[p], 2.0, y, curve_colour(k)) for p, k, y in drawn]
     panel.clear_plots()
+    cleared = [pixels_near(panel.plots[p], 2.0, y, curve_colour(k)) for p, k, y in drawn]
+    assert all(n >= 3 for n in with_point) and cleared == [0, 0, 0], (with_point, cleared)
     for row in ({"iteration": 1, **step}, scores):  # the lines of metrics.jsonl
         panel._append(row["iteration"], row, rate=None)
     panel._dirty = True

@@ -96,6 +96,7 @@ _CURVES = {  # key: (plot, label, colour, dashed)
     "val_closest_pair_ratio": ("ratios", "closest pair", "#009E73", False),
     "raw_val_closest_pair_ratio": ("ratios", "closest pair, raw weights", "#CC79A7", True),
 }
+_STEP_PLOTS = ("losses", "scores", "rate")  # a point every --log-every iterations: lines only
 LOGGED_KEYS = tuple(k for k in _CURVES if k != "rate")  # from metrics.jsonl; the rate is ours
 DEFAULT_EMA_DECAY = 0.0  # off until it is shown to help (docs/training.md)
 DEFAULT_EVAL_EVERY = 500
@@ -444,7 +445,12 @@ class TrainingPanel(QWidget):
         for key, (plot, label, colour, dashed) in _CURVES.items():
             style = Qt.PenStyle.DashLine if dashed else Qt.PenStyle.SolidLine
             pen = pg.mkPen(colour, width=1.5, style=style)
-            self.curves[key] = plots[plot].plot(pen=pen, name=label)
+            # scores come every --eval-every iterations: a point per score, so that the
+            # first one (a line of one point draws nothing) is seen too
+            marks = {} if plot in _STEP_PLOTS else dict(
+                symbol="t" if dashed else "o", symbolSize=6, symbolBrush=colour, symbolPen=None
+            )  # fmt: skip
+            self.curves[key] = plots[plot].plot(pen=pen, name=label, **marks)
         return plots
 
     # --- commands -----------------------------------------------------------------------
