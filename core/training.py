@@ -717,7 +717,9 @@ class Trainer:
         # (scores, weights, what they are): the candidates for best/
         candidates = [(scores, sampling, "average" if self.average is not None else "raw")]
         if self.average is not None and self.config.eval_raw:
-            raw = self.scorer.score(self.generator, self.iteration)
+            # before its first update the average is the raw weights: scored once
+            raw = scores if self.average.updates == 0 else self.scorer.score(self.generator,
+                                                                             self.iteration)  # fmt: skip
             row.update({f"raw_{k}": v for k, v in raw.to_dict().items() if k != "iteration"})
             candidates.append((raw, self.generator, "raw"))
         row["eval_seconds"] = round(time.perf_counter() - start, 3)

@@ -135,6 +135,23 @@ def test_the_starting_weights_are_scored_as_iteration_0_and_can_be_the_best(tmp_
     assert kept["iteration"] == best["iteration"]
 
 
+def test_the_starting_weights_are_scored_once_for_both_weight_sets(tmp_path):
+    training = synthetic_dataset(2, seed=0, clips_per_action=1)
+    validation = validation_for("synthetic", training)
+    validation = replace(validation, split=synthetic_dataset(2, seed=2, clips_per_action=2))
+    make_trainer(tmp_path / "src", training).run()
+    trainer = make_trainer(tmp_path / "run", training, iterations=2, validation=validation,
+                           eval_every=2, eval_per_class=2, ema_decay=0.9, eval_raw=True)  # fmt: skip
+    scored = []
+    score = trainer.scorer.score
+    trainer.scorer.score = lambda g, i: scored.append(i) or score(g, i)
+    row = trainer.start_from(tmp_path / "src" / "model.safetensors")
+    assert scored == [0]  # the average has not moved from the raw weights yet
+    assert row["raw_val_fid_w"] == row["val_fid_w"]
+    trainer.run()
+    assert scored == [0, 2, 2]  # from the first update on, each set is scored
+
+
 def test_command_line_starts_resumes_and_refuses(tmp_path, capsys):
     cache2, cache3 = tmp_path / "cache2", tmp_path / "cache3"
     write_toy_cache(cache2, persons=2)
