@@ -81,20 +81,20 @@ _CURVES = {  # key: (plot, label, colour, dashed)
     "d_real": ("scores", "D(real)", "#009E73", False),
     "d_fake": ("scores", "D(fake)", "#CC79A7", True),
     "rate": ("rate", "iterations/s", "#404040", False),
-    "val_accuracy": ("accuracy", "sampling weights", "#0072B2", False),
-    "raw_val_accuracy": ("accuracy", "raw weights", "#D55E00", True),
+    "val_accuracy": ("accuracy", "all classes", "#0072B2", False),
+    "raw_val_accuracy": ("accuracy", "all classes, raw", "#D55E00", True),
     "val_worst_class_accuracy": ("accuracy", "worst class", "#009E73", False),
-    "raw_val_worst_class_accuracy": ("accuracy", "worst class, raw weights", "#CC79A7", True),
-    "val_fid_w": ("fid", "sampling weights", "#0072B2", False),
-    "raw_val_fid_w": ("fid", "raw weights", "#D55E00", True),
-    "val_fid_a": ("fid", "FID^a, sampling weights", "#009E73", False),  # several persons
-    "raw_val_fid_a": ("fid", "FID^a, raw weights", "#CC79A7", True),
+    "raw_val_worst_class_accuracy": ("accuracy", "worst class, raw", "#CC79A7", True),
+    "val_fid_w": ("fid", "FID_w", "#0072B2", False),
+    "raw_val_fid_w": ("fid", "FID_w, raw", "#D55E00", True),
+    "val_fid_a": ("fid", "FID^a", "#009E73", False),  # several persons
+    "raw_val_fid_a": ("fid", "FID^a, raw", "#CC79A7", True),
     # generated / real: Diversity of the recogniser features (core.validation) and, for
     # several persons, the median closest pair (core.person_separation)
     "val_diversity_ratio": ("ratios", "Diversity", "#0072B2", False),
-    "raw_val_diversity_ratio": ("ratios", "Diversity, raw weights", "#D55E00", True),
+    "raw_val_diversity_ratio": ("ratios", "Diversity, raw", "#D55E00", True),
     "val_closest_pair_ratio": ("ratios", "closest pair", "#009E73", False),
-    "raw_val_closest_pair_ratio": ("ratios", "closest pair, raw weights", "#CC79A7", True),
+    "raw_val_closest_pair_ratio": ("ratios", "closest pair, raw", "#CC79A7", True),
 }
 _STEP_PLOTS = ("losses", "scores", "rate")  # a point every --log-every iterations: lines only
 LOGGED_KEYS = tuple(k for k in _CURVES if k != "rate")  # from metrics.jsonl; the rate is ours
@@ -421,21 +421,29 @@ class TrainingPanel(QWidget):
 
     def _build_plots(self) -> dict[str, pg.PlotWidget]:
         plots = {}
+        self.legends: dict[str, pg.LegendItem] = {}
         for name, title in (
             ("losses", "losses"),
             ("scores", "D(real), D(fake)"),
             ("rate", "iterations/s"),
             ("accuracy", "validation Accuracy (%)"),
-            ("fid", "validation FID_w"),
+            ("fid", "validation FID"),
             ("ratios", "generated / real"),  # Diversity; closest pair (several persons)
         ):
             plot = pg.PlotWidget(self, background="w", title=title)
-            plot.setFixedHeight(150)
+            plot.setFixedHeight(150 if name == "rate" else 200)
             plot.setMenuEnabled(False)
             plot.showGrid(x=True, y=True, alpha=0.3)
             plot.setLabel("bottom", "iteration")
-            if name != "rate":
-                plot.addLegend(offset=(-5, 5))
+            if name != "rate":  # below the axis, where it hides no curve of the narrow dock
+                legend = pg.LegendItem(colCount=2, labelTextSize="8pt", verSpacing=-6)
+                plot.getPlotItem().layout.addItem(legend, 4, 1)
+                self.legends[name] = legend
+            if name not in _STEP_PLOTS:
+                plot.setToolTip(
+                    "Scores on the validation split. Solid: the sampling weights (the weight "
+                    "average, when one is kept); dashed, 'raw': the raw weights (--eval-raw)."
+                )
             if name == "fid":
                 plot.setLogMode(y=True)
             if name == "ratios":  # 1: as varied / as far apart as real; near 0: collapse
@@ -450,7 +458,9 @@ class TrainingPanel(QWidget):
             marks = {} if plot in _STEP_PLOTS else dict(
                 symbol="t" if dashed else "o", symbolSize=6, symbolBrush=colour, symbolPen=None
             )  # fmt: skip
-            self.curves[key] = plots[plot].plot(pen=pen, name=label, **marks)
+            self.curves[key] = plots[plot].plot(pen=pen, **marks)
+            if plot in self.legends:
+                self.legends[plot].addItem(self.curves[key], label)
         return plots
 
     # --- commands -----------------------------------------------------------------------
