@@ -116,13 +116,19 @@ def test_a_source_that_does_not_fit_is_refused(tmp_path):
         trained.start_from(source)
 
 
-def test_the_starting_weights_are_scored_as_iteration_0_and_can_be_the_best(tmp_path):
+def scored_warm_start(tmp_path, **config) -> Trainer:
+    """A 2-iteration 2P run scored every 2 iterations, about to start from the model of a
+    1-iteration run (``tmp_path/src``), into ``tmp_path/run``."""
     training = synthetic_dataset(2, seed=0, clips_per_action=1)
     validation = validation_for("synthetic", training)
     validation = replace(validation, split=synthetic_dataset(2, seed=2, clips_per_action=2))
     make_trainer(tmp_path / "src", training).run()
-    trainer = make_trainer(tmp_path / "run", training, iterations=2, validation=validation,
-                           eval_every=2, eval_per_class=2, keep_best="fid_w")  # fmt: skip
+    return make_trainer(tmp_path / "run", training, iterations=2, validation=validation,
+                        eval_every=2, eval_per_class=2, **config)  # fmt: skip
+
+
+def test_the_starting_weights_are_scored_as_iteration_0_and_can_be_the_best(tmp_path):
+    trainer = scored_warm_start(tmp_path, keep_best="fid_w")
     row = trainer.start_from(tmp_path / "src" / "model.safetensors")
     assert row["iteration"] == 0
     trainer.run()
@@ -136,12 +142,7 @@ def test_the_starting_weights_are_scored_as_iteration_0_and_can_be_the_best(tmp_
 
 
 def test_the_starting_weights_are_scored_once_for_both_weight_sets(tmp_path):
-    training = synthetic_dataset(2, seed=0, clips_per_action=1)
-    validation = validation_for("synthetic", training)
-    validation = replace(validation, split=synthetic_dataset(2, seed=2, clips_per_action=2))
-    make_trainer(tmp_path / "src", training).run()
-    trainer = make_trainer(tmp_path / "run", training, iterations=2, validation=validation,
-                           eval_every=2, eval_per_class=2, ema_decay=0.9, eval_raw=True)  # fmt: skip
+    trainer = scored_warm_start(tmp_path, ema_decay=0.9, eval_raw=True)
     scored = []
     score = trainer.scorer.score
     trainer.scorer.score = lambda g, i: scored.append(i) or score(g, i)
