@@ -346,6 +346,10 @@ def _add_train_arguments(t: argparse.ArgumentParser) -> None:
                    help="the first N iterations train the discriminator only (default 0; for a "
                    "fresh discriminator facing an --init-generator model); --resume keeps the "
                    "run's own")  # fmt: skip
+    t.add_argument("--g-lr-warmup", type=int, default=None, metavar="N",
+                   help="the generator's learning rate rises linearly from 0 to --lr over its "
+                   "first N steps, after --d-warmup (default 0: off; for an --init-generator "
+                   "model); --resume keeps the run's own")  # fmt: skip
     t.add_argument("--seed", type=seed_argument, default=None,
                    help="0..2^31-1 (default 0); --resume keeps the run's own")  # fmt: skip
     t.add_argument("--checkpoint-every", type=int, default=None,
@@ -589,6 +593,7 @@ def _training_config(args: argparse.Namespace, kind, saved: dict, training_field
         keep_best=keep_best,
         **filters,
         d_warmup=own(args.d_warmup, "d_warmup", 0),
+        g_lr_warmup=own(args.g_lr_warmup, "g_lr_warmup", 0),
         init_generator=saved.get("init_generator"),  # a resumed run's, for the record
         init_generator_sha256=saved.get("init_generator_sha256"),
         device=args.device,
@@ -727,8 +732,11 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.model and args.model != kind_name:
         raise UsageError(f"--model {args.model}: the run in {out} trains --model {kind_name}")
     kind = get_kind(kind_name)
-    if args.d_warmup and kind.family != "gan":
-        raise UsageError(f"--d-warmup: model {kind.name} has no discriminator")
+    for flag, value in (("--d-warmup", args.d_warmup), ("--g-lr-warmup", args.g_lr_warmup)):
+        if value and kind.family != "gan":
+            raise UsageError(f"{flag}: model {kind.name} has no discriminator")
+        if value is not None and value < 0:
+            raise UsageError(f"{flag}: expected a number of iterations ≥ 0, got {value}")
     model_fields, training_fields = model_flags_given(args, kind.name)
     # a resumed run's pooling stands unless given again
     pooling = info.get("training", {}).get("discriminator_pooling") if info else None

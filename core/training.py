@@ -96,6 +96,9 @@ class TrainingConfig:
     # the first d_warmup iterations train D only (G, its optimiser and average unchanged):
     # a fresh D first learns to tell a trained G's samples (start_from) from real ones
     d_warmup: int = 0
+    # G's learning rate rises linearly from 0 to lr over its first g_lr_warmup steps (after
+    # d_warmup): a trained G (start_from) meets a fresh D and a fresh Adam state gently
+    g_lr_warmup: int = 0
     lr: float = 2e-4
     betas: tuple[float, float] = (0.0, 0.999)
     loss: LossKind = "hinge"  # the authors' code; "wgan-gp" is the paper's text
@@ -147,6 +150,8 @@ class TrainingConfig:
             raise ValueError(f"loss must be 'hinge' or 'wgan-gp', got {self.loss!r}")
         if self.batch_size < 1 or self.d_steps < 1 or self.iterations < 0 or self.d_warmup < 0:
             raise ValueError("batch_size and d_steps must be ≥ 1, iterations and d_warmup ≥ 0")
+        if self.g_lr_warmup < 0:
+            raise ValueError(f"g_lr_warmup must be ≥ 0, got {self.g_lr_warmup}")
         if self.precision not in PRECISIONS:
             raise ValueError(
                 f"precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}"
@@ -356,6 +361,8 @@ class Trainer:
         gan = self.kind.family == "gan"
         if config.d_warmup and not gan:
             raise ValueError(f"d_warmup: model {self.kind.name} has no discriminator")
+        if config.g_lr_warmup and not gan:
+            raise ValueError(f"g_lr_warmup: model {self.kind.name} has no discriminator")
         self.d_config = None
         if gan:
             self.d_config = self.kind.discriminator_config(
@@ -595,6 +602,10 @@ class Trainer:
         if g_step:
             self.g_opt.zero_grad(set_to_none=True)
             g_loss.backward()
+            if cfg.g_lr_warmup:
+                ramp = min(1.0, (self.iteration - cfg.d_warmup + 1) / cfg.g_lr_warmup)
+                for group in self.g_opt.param_groups:
+                    group["lr"] = cfg.lr * ramp
             self.g_opt.step()
             if self.average is not None:
                 self.average.update(self.generator)

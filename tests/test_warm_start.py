@@ -216,9 +216,56 @@ def test_a_resume_inside_the_warm_up_is_bit_exact(tmp_path):
         assert all(torch.equal(v, b.state_dict()[k]) for k, v in a.state_dict().items())
 
 
+def test_the_generator_rate_ramps_up_after_the_discriminator_warm_up(tmp_path):
+    source = trained_model(tmp_path / "src")
+    trainer = make_trainer(tmp_path / "run", toy_dataset(2), iterations=6, d_warmup=1,
+                           g_lr_warmup=4, lr=1e-3)  # fmt: skip
+    trainer.start_from(source)
+    rates, largest_moves = [], []
+    for _ in range(6):
+        before = {k: v.detach().clone() for k, v in trainer.generator.named_parameters()}
+        trainer.train_iteration()
+        rates.append(trainer.g_opt.param_groups[0]["lr"])
+        largest_moves.append(max((v.detach() - before[k]).abs().max().item()
+                                 for k, v in trainer.generator.named_parameters()))  # fmt: skip
+    # iteration 1 trains D only; G's steps 1..4 take lr/4 .. lr, then lr
+    assert rates == pytest.approx([1e-3, 2.5e-4, 5e-4, 7.5e-4, 1e-3, 1e-3])
+    assert largest_moves[0] == 0
+    # Adam's first step moves each weight by at most its rate (|m̂ / √v̂| ≤ 1)
+    assert 0.5 * 2.5e-4 < largest_moves[1] <= 2.5e-4 * 1.0001
+
+
+def test_a_resume_inside_the_rate_ramp_is_bit_exact(tmp_path):
+    source = trained_model(tmp_path / "src")
+    settings = dict(d_warmup=1, g_lr_warmup=4, lr=1e-3)
+    straight = make_trainer(tmp_path / "a", toy_dataset(2), iterations=4, **settings)
+    straight.start_from(source)
+    straight.run()
+    first = make_trainer(tmp_path / "b", toy_dataset(2), iterations=2, **settings)
+    first.start_from(source)
+    first.run()
+    resumed = make_trainer(tmp_path / "b", toy_dataset(2), iterations=4, **settings)
+    resumed.resume()
+    resumed.run()
+    for key, value in straight.generator.state_dict().items():
+        assert torch.equal(value, resumed.generator.state_dict()[key]), key
+
+
 def test_a_model_without_discriminator_refuses_a_warm_up(tmp_path, capsys):
     with pytest.raises(ValueError, match="d_warmup: model actor has no discriminator"):
         Trainer(toy_dataset(1), tmp_path, TrainingConfig(d_warmup=1), model="actor")
     args = ["train", "--model", "actor", "--out", str(tmp_path / "r"), "--d-warmup", "5"]
     assert main(args) == 2
     assert capsys.readouterr().err.strip() == "error: --d-warmup: model actor has no discriminator"
+    with pytest.raises(ValueError, match="g_lr_warmup: model actor has no discriminator"):
+        Trainer(toy_dataset(1), tmp_path, TrainingConfig(g_lr_warmup=1), model="actor")
+    assert main([*args[:-2], "--g-lr-warmup", "5"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "error: --g-lr-warmup: model actor has no discriminator"
+    )
+    with pytest.raises(ValueError, match="g_lr_warmup must be ≥ 0, got -1"):
+        TrainingConfig(g_lr_warmup=-1)
+    assert main(["train", "--out", str(tmp_path / "r"), "--g-lr-warmup", "-1"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "error: --g-lr-warmup: expected a number of iterations ≥ 0, got -1"
+    )
