@@ -277,6 +277,7 @@ def test_kernels_and_precision_go_to_new_runs_only(panel) -> None:
     panel.ema_spin.setValue(0.99)
     panel.eval_spin.setValue(0)
     panel.warmup_spin.setValue(30)
+    panel.ramp_spin.setValue(200)
     assert request.options == {"kernels": "reference", "precision": "fp32"} | {
         "ema_decay": 0.0,
         "eval_every": 500,
@@ -285,6 +286,7 @@ def test_kernels_and_precision_go_to_new_runs_only(panel) -> None:
     config = request.training_config()
     assert (config.kernels, config.precision) == ("reference", "fp32")
     assert (config.ema_decay, config.eval_every, config.d_warmup) == (0.99, 0, 30)
+    assert config.g_lr_warmup == 200
     assert panel.request(resume=True).options == {}  # a resumed run keeps its own
 
 
@@ -442,6 +444,9 @@ def test_the_model_box_offers_the_kinds_and_the_ablation_switches(qtbot, panel, 
     panel.model_box.setCurrentIndex(panel.model_box.findData("actor"))
     assert not any(w.isEnabled() for w in boxes.values())
     assert "not a switch of actor" in boxes["prior"].toolTip()
+    panel.ramp_spin.setValue(50)  # a VAE kind: no discriminator, no warm-up or ramp sent
+    assert not panel.ramp_spin.isEnabled() and "g_lr_warmup" not in panel.request().options
+    panel.ramp_spin.setValue(0)
     panel.model_box.setCurrentIndex(panel.model_box.findData("csgn"))
     assert boxes["prior"].isEnabled() and not boxes["tokens"].isEnabled()
 

@@ -328,6 +328,13 @@ class TrainingPanel(QWidget):
             "Iterations at the start that train the discriminator only, the generator held: "
             "for a run that starts from a model (GAN kinds)"
         )
+        self.ramp_spin = QSpinBox(box)
+        self.ramp_spin.setRange(0, 1_000_000)
+        self.ramp_spin.setSpecialValueText("none")
+        self.ramp_spin.setToolTip(
+            "Generator steps (after the D warm-up) over which its learning rate rises from 0 "
+            "to the full rate: for a run that starts from a model (GAN kinds)"
+        )
         init_row = QHBoxLayout()
         init_row.addWidget(self.init_edit, stretch=1)
         init_row.addWidget(self.init_button)
@@ -360,6 +367,7 @@ class TrainingPanel(QWidget):
         form.addRow("Folder", folder_row)
         form.addRow("Start from", init_row)
         form.addRow("D warm-up", self.warmup_spin)
+        form.addRow("G rate ramp", self.ramp_spin)
         return box
 
     def _build_model_box(self) -> QGroupBox:
@@ -494,7 +502,11 @@ class TrainingPanel(QWidget):
             "precision": self.precision_box.currentData(),
             "ema_decay": self.ema_spin.value(),
             "eval_every": self.eval_spin.value(),
-            **({"d_warmup": self.warmup_spin.value()} if self._warmup_applies() else {}),
+            **{
+                field: spin.value()
+                for field, spin in self._warm_start_spins().items()
+                if spin.value() and self._has_discriminator()
+            },
             **self._switch_values(model=False),
         }
 
@@ -551,14 +563,15 @@ class TrainingPanel(QWidget):
             widget.setEnabled(idle and not why)
             widget.setToolTip(switch.paper + (f" — off here: {why}" if why else ""))
         self.model_box.setEnabled(idle)
-        self.warmup_spin.setEnabled(idle and self._has_discriminator())
+        for spin in self._warm_start_spins().values():
+            spin.setEnabled(idle and self._has_discriminator())
 
     def _has_discriminator(self) -> bool:
         return self.model_box.currentData() in GAN_KINDS
 
-    def _warmup_applies(self) -> bool:
-        """A discriminator warm-up is asked for and the model kind has a discriminator."""
-        return bool(self.warmup_spin.value()) and self._has_discriminator()
+    def _warm_start_spins(self) -> dict[str, QSpinBox]:
+        """The `TrainingConfig` fields of a GAN's start (0: off) and their spin boxes."""
+        return {"d_warmup": self.warmup_spin, "g_lr_warmup": self.ramp_spin}
 
     def start(self, resume: bool = False) -> bool:
         """Start a new run (or resume the folder's); errors are reported. Returns whether
