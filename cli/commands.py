@@ -342,6 +342,9 @@ def _add_train_arguments(t: argparse.ArgumentParser) -> None:
     t.add_argument("--lr", type=float, default=None,
                    help="Adam learning rate (default: the model's published one); betas are "
                    "(0, 0.999) for GAN kinds, (0.9, 0.999) for VAE kinds")  # fmt: skip
+    t.add_argument("--d-lr", type=float, default=None, metavar="LR",
+                   help="the discriminator's own Adam rate (default: --lr; two time-scale "
+                   "updates); --resume keeps the run's own unless given")  # fmt: skip
     t.add_argument("--d-warmup", type=int, default=None, metavar="N",
                    help="the first N iterations train the discriminator only (default 0; for a "
                    "fresh discriminator facing an --init-generator model); --resume keeps the "
@@ -579,6 +582,7 @@ def _training_config(args: argparse.Namespace, kind, saved: dict, training_field
         iterations=own(args.iterations, "iterations", published.get("iterations", 20000)),
         batch_size=own(args.batch_size, "batch_size", published["batch_size"]),
         lr=own(args.lr, "lr", published["lr"]),
+        d_lr=own(args.d_lr, "d_lr", None),
         seed=own(args.seed, "seed", 0),
         checkpoint_every=own(args.checkpoint_every, "checkpoint_every", 500),
         log_every=own(args.log_every, "log_every", 10),
@@ -737,6 +741,10 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise UsageError(f"{flag}: model {kind.name} has no discriminator")
         if value is not None and value < 0:
             raise UsageError(f"{flag}: expected a number of iterations ≥ 0, got {value}")
+    if args.d_lr is not None and kind.family != "gan":
+        raise UsageError(f"--d-lr: model {kind.name} has no discriminator")
+    if args.d_lr is not None and not args.d_lr > 0:
+        raise UsageError(f"--d-lr: expected a rate > 0, got {args.d_lr:g}")
     model_fields, training_fields = model_flags_given(args, kind.name)
     # a resumed run's pooling stands unless given again
     pooling = info.get("training", {}).get("discriminator_pooling") if info else None

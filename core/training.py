@@ -100,6 +100,8 @@ class TrainingConfig:
     # d_warmup): a trained G (start_from) meets a fresh D and a fresh Adam state gently
     g_lr_warmup: int = 0
     lr: float = 2e-4
+    # the discriminator's own Adam rate (None: lr), for two time-scale updates
+    d_lr: float | None = None
     betas: tuple[float, float] = (0.0, 0.999)
     loss: LossKind = "hinge"  # the authors' code; "wgan-gp" is the paper's text
     gp_weight: float = 10.0
@@ -150,6 +152,8 @@ class TrainingConfig:
             raise ValueError(f"loss must be 'hinge' or 'wgan-gp', got {self.loss!r}")
         if self.batch_size < 1 or self.d_steps < 1 or self.iterations < 0 or self.d_warmup < 0:
             raise ValueError("batch_size and d_steps must be ≥ 1, iterations and d_warmup ≥ 0")
+        if self.d_lr is not None and not self.d_lr > 0:
+            raise ValueError(f"d_lr must be > 0, got {self.d_lr}")
         if self.g_lr_warmup < 0:
             raise ValueError(f"g_lr_warmup must be ≥ 0, got {self.g_lr_warmup}")
         if self.precision not in PRECISIONS:
@@ -207,6 +211,10 @@ class TrainingConfig:
     def for_model(cls, model: str, **fields) -> TrainingConfig:
         """The model kind's published settings (lr, betas, batch size...), then ``fields``."""
         return cls(**{**get_kind(model).training, **fields})
+
+    @property
+    def discriminator_lr(self) -> float:
+        return self.lr if self.d_lr is None else self.d_lr
 
     def without_scoring(self) -> TrainingConfig:
         """This config with the in-training scores off, and with them what depends on them
@@ -359,10 +367,9 @@ class Trainer:
             dataset.skeleton, dataset.bone_lengths, dataset.metadata.get("rest_joints")
         )
         gan = self.kind.family == "gan"
-        if config.d_warmup and not gan:
-            raise ValueError(f"d_warmup: model {self.kind.name} has no discriminator")
-        if config.g_lr_warmup and not gan:
-            raise ValueError(f"g_lr_warmup: model {self.kind.name} has no discriminator")
+        for name in ("d_warmup", "g_lr_warmup", "d_lr"):  # a GAN's settings
+            if getattr(config, name) and not gan:
+                raise ValueError(f"{name}: model {self.kind.name} has no discriminator")
         self.d_config = None
         if gan:
             self.d_config = self.kind.discriminator_config(
@@ -390,7 +397,10 @@ class Trainer:
                 self.d_config, config.kernels, double_backward=config.loss == "wgan-gp"
             ).to(self.device)
             self.d_opt = torch.optim.Adam(
-                self.discriminator.parameters(), config.lr, config.betas, fused=fused
+                self.discriminator.parameters(),
+                config.discriminator_lr,
+                config.betas,
+                fused=fused,
             )
         self.latent_noise = self.kind.noise(
             self.g_config,
@@ -885,15 +895,17 @@ class Trainer:
     def _apply_learning_rate(self, path: Path) -> None:
         """Loading an optimiser's state brings back the learning rate it was saved with; the
         run's configured one wins (a resumed run may continue at another rate), said once."""
-        for name, opt in (("generator", self.g_opt), ("discriminator", self.d_opt)):
+        rates = (("generator", self.g_opt, self.config.lr),
+                 ("discriminator", self.d_opt, self.config.discriminator_lr))  # fmt: skip
+        for name, opt, lr in rates:
             if opt is None:
                 continue
             saved = {group["lr"] for group in opt.param_groups}
             for group in opt.param_groups:
-                group["lr"] = self.config.lr
-            if saved != {self.config.lr} and self.rank == 0:
-                before = ", ".join(f"{lr:g}" for lr in sorted(saved))
-                print(f"{path}: {name} learning rate {before} → {self.config.lr:g} from "
+                group["lr"] = lr
+            if saved != {lr} and self.rank == 0:
+                before = ", ".join(f"{rate:g}" for rate in sorted(saved))
+                print(f"{path}: {name} learning rate {before} → {lr:g} from "
                       f"iteration {self.iteration + 1}")  # fmt: skip
 
     def _truncate_log(self) -> None:

@@ -321,6 +321,29 @@ def test_a_resumed_run_takes_its_configured_learning_rate(tmp_path, capsys):
     assert "discriminator learning rate 0.0002 → 5e-05 from iteration 3" in out
 
 
+def test_the_discriminator_can_take_its_own_learning_rate(tmp_path, capsys):
+    two = make_trainer(tmp_path, iterations=1, d_lr=1e-3)
+    assert [g["lr"] for g in two.g_opt.param_groups] == [2e-4]
+    assert [g["lr"] for g in two.d_opt.param_groups] == [1e-3]
+    two.run()
+    # one time scale again on resume: only the discriminator's rate changes, and is said
+    resumed = make_trainer(tmp_path, iterations=2)
+    resumed.resume()
+    assert {g["lr"] for opt in (resumed.g_opt, resumed.d_opt) for g in opt.param_groups} == {2e-4}
+    out = capsys.readouterr().out
+    assert "discriminator learning rate 0.001 → 0.0002 from iteration 2" in out
+    assert "generator learning rate" not in out
+    with pytest.raises(ValueError, match="d_lr must be > 0, got 0"):
+        TrainingConfig(d_lr=0)
+    with pytest.raises(ValueError, match="d_lr: model actor has no discriminator"):
+        Trainer(toy_dataset(1), tmp_path / "v", TrainingConfig(d_lr=1e-3), model="actor")
+    base = ["train", "--out", str(tmp_path / "cli"), "--iterations", "0"]
+    assert main([*base, "--d-lr", "-1"]) == 2
+    assert capsys.readouterr().err.strip() == "error: --d-lr: expected a rate > 0, got -1"
+    assert main([*base, "--model", "actor", "--d-lr", "1e-3"]) == 2
+    assert capsys.readouterr().err.strip() == "error: --d-lr: model actor has no discriminator"
+
+
 def test_several_persons_can_keep_the_weights_of_the_best_fid_a(tmp_path):
     training = synthetic_dataset(2, seed=0, clips_per_action=1)
     validation = validation_for("synthetic", training)
