@@ -612,10 +612,8 @@ class Trainer:
         if g_step:
             self.g_opt.zero_grad(set_to_none=True)
             g_loss.backward()
-            if cfg.g_lr_warmup:
-                ramp = min(1.0, (self.iteration - cfg.d_warmup + 1) / cfg.g_lr_warmup)
-                for group in self.g_opt.param_groups:
-                    group["lr"] = cfg.lr * ramp
+            for group in self.g_opt.param_groups:
+                group["lr"] = self._generator_rate(self.iteration)
             self.g_opt.step()
             if self.average is not None:
                 self.average.update(self.generator)
@@ -628,6 +626,14 @@ class Trainer:
         self._check_finite(values)
         self.iteration += 1
         return values
+
+    def _generator_rate(self, iteration: int) -> float:
+        """G's Adam rate in iteration ``iteration`` (0-based): ``lr``, ramped linearly over
+        G's first ``g_lr_warmup`` steps, which follow the ``d_warmup`` iterations."""
+        cfg = self.config
+        if not cfg.g_lr_warmup or iteration < cfg.d_warmup:
+            return cfg.lr
+        return cfg.lr * min(1.0, (iteration - cfg.d_warmup + 1) / cfg.g_lr_warmup)
 
     def _my_slice_steps(self, t: torch.Tensor) -> torch.Tensor:
         """This rank's share of each of the d_steps global batches, concatenated."""
@@ -738,9 +744,9 @@ class Trainer:
         # (scores, weights, what they are): the candidates for best/
         candidates = [(scores, sampling, "average" if self.average is not None else "raw")]
         if self.average is not None and self.config.eval_raw:
-            # before its first update the average is the raw weights: scored once
-            raw = scores if self.average.updates == 0 else self.scorer.score(self.generator,
-                                                                             self.iteration)  # fmt: skip
+            raw = scores  # before its first update the average is the raw weights
+            if self.average.updates:
+                raw = self.scorer.score(self.generator, self.iteration)
             row.update({f"raw_{k}": v for k, v in raw.to_dict().items() if k != "iteration"})
             candidates.append((raw, self.generator, "raw"))
         row["eval_seconds"] = round(time.perf_counter() - start, 3)
@@ -894,16 +900,19 @@ class Trainer:
 
     def _apply_learning_rate(self, path: Path) -> None:
         """Loading an optimiser's state brings back the learning rate it was saved with; the
-        run's configured one wins (a resumed run may continue at another rate), said once."""
-        rates = (("generator", self.g_opt, self.config.lr),
-                 ("discriminator", self.d_opt, self.config.discriminator_lr))  # fmt: skip
-        for name, opt, lr in rates:
+        run's configured one wins (a resumed run may continue at another rate), said once.
+        Inside G's rate ramp the rate the last step took is the one expected back."""
+        d_rate, step = self.config.discriminator_lr, self.iteration
+        rates = (("generator", self.g_opt, self._generator_rate(step - 1),
+                  self._generator_rate(step)),
+                 ("discriminator", self.d_opt, d_rate, d_rate))  # fmt: skip
+        for name, opt, expected, lr in rates:
             if opt is None:
                 continue
             saved = {group["lr"] for group in opt.param_groups}
             for group in opt.param_groups:
                 group["lr"] = lr
-            if saved != {lr} and self.rank == 0:
+            if saved != {expected} and self.rank == 0:
                 before = ", ".join(f"{rate:g}" for rate in sorted(saved))
                 print(f"{path}: {name} learning rate {before} → {lr:g} from "
                       f"iteration {self.iteration + 1}")  # fmt: skip

@@ -235,7 +235,7 @@ def test_the_generator_rate_ramps_up_after_the_discriminator_warm_up(tmp_path):
     assert 0.5 * 2.5e-4 < largest_moves[1] <= 2.5e-4 * 1.0001
 
 
-def test_a_resume_inside_the_rate_ramp_is_bit_exact(tmp_path):
+def test_a_resume_inside_the_rate_ramp_is_bit_exact(tmp_path, capsys):
     source = trained_model(tmp_path / "src")
     settings = dict(d_warmup=1, g_lr_warmup=4, lr=1e-3)
     straight = make_trainer(tmp_path / "a", toy_dataset(2), iterations=4, **settings)
@@ -245,7 +245,9 @@ def test_a_resume_inside_the_rate_ramp_is_bit_exact(tmp_path):
     first.start_from(source)
     first.run()
     resumed = make_trainer(tmp_path / "b", toy_dataset(2), iterations=4, **settings)
+    capsys.readouterr()
     resumed.resume()
+    assert "learning rate" not in capsys.readouterr().out  # the ramp's rate is expected back
     resumed.run()
     for key, value in straight.generator.state_dict().items():
         assert torch.equal(value, resumed.generator.state_dict()[key]), key
