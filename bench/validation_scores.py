@@ -63,14 +63,20 @@ def score_weights(paths: list[Path], validation, per_class: int) -> list[dict]:
     ``validation`` (a `core.validation.ValidationSet`)."""
     from core.validation import ValidationScorer
 
-    rows = []
+    rows, scorers = [], {}  # one scorer per latent prior: the real windows recognised once
     for path in paths:
         start = time.perf_counter()
         sampler, weights, iteration = load_weights(path)
-        scorer = ValidationScorer(
-            validation.recognizer, validation.split, sampler.noise(), None, per_class,
-            single_person=validation.single_person,
-        )  # fmt: skip
+        noise = sampler.noise()
+        prior = json.dumps([sampler.info.get("training", {}).get("prior", "gp"),
+                            sampler.info.get(sampler.kind.config_key),
+                            sampler.info.get("training", {}).get("single_length_scale")])  # fmt: skip
+        if prior not in scorers:
+            scorers[prior] = ValidationScorer(
+                validation.recognizer, validation.split, noise, None, per_class,
+                single_person=validation.single_person,
+            )  # fmt: skip
+        scorer = scorers[prior]
         scores = scorer.score(sampler.generator, iteration or 0).to_dict()
         rows.append({"source": str(path), "weights": weights, **scores})
         log(f"{path}: {json.dumps(scores)} ({time.perf_counter() - start:.0f} s)")

@@ -736,13 +736,15 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.model and args.model != kind_name:
         raise UsageError(f"--model {args.model}: the run in {out} trains --model {kind_name}")
     kind = get_kind(kind_name)
-    for flag, value in (("--d-warmup", args.d_warmup), ("--g-lr-warmup", args.g_lr_warmup)):
-        if value and kind.family != "gan":
+    gan_settings = {"--d-warmup": args.d_warmup, "--g-lr-warmup": args.g_lr_warmup,
+                    "--d-lr": args.d_lr}  # fmt: skip
+    for flag, value in gan_settings.items():
+        if value is not None and value != 0 and kind.family != "gan":
             raise UsageError(f"{flag}: model {kind.name} has no discriminator")
+    for flag in ("--d-warmup", "--g-lr-warmup"):  # counts of iterations
+        value = gan_settings[flag]
         if value is not None and value < 0:
             raise UsageError(f"{flag}: expected a number of iterations ≥ 0, got {value}")
-    if args.d_lr is not None and kind.family != "gan":
-        raise UsageError(f"--d-lr: model {kind.name} has no discriminator")
     if args.d_lr is not None and not args.d_lr > 0:
         raise UsageError(f"--d-lr: expected a rate > 0, got {args.d_lr:g}")
     model_fields, training_fields = model_flags_given(args, kind.name)

@@ -102,6 +102,15 @@ DEFAULT_EMA_DECAY = 0.0  # off until it is shown to help (docs/training.md)
 DEFAULT_EVAL_EVERY = 500
 
 
+def _count_spin(parent: QWidget, zero_text: str, tooltip: str) -> QSpinBox:
+    """A spin box for a count of iterations or steps, 0 shown as ``zero_text``."""
+    spin = QSpinBox(parent)
+    spin.setRange(0, 1_000_000)
+    spin.setSpecialValueText(zero_text)
+    spin.setToolTip(tooltip)
+    return spin
+
+
 @dataclass(frozen=True)
 class Switch:
     """An ablation switch of the Model box: a config field of ``kinds`` (``model``: of the
@@ -321,20 +330,14 @@ class TrainingPanel(QWidget):
         self.init_button = QPushButton("…", box)
         self.init_button.setToolTip("Choose the model to start from")
         self.init_button.clicked.connect(self._browse_init)
-        self.warmup_spin = QSpinBox(box)
-        self.warmup_spin.setRange(0, 1_000_000)
-        self.warmup_spin.setSpecialValueText("none")
-        self.warmup_spin.setToolTip(
-            "Iterations at the start that train the discriminator only, the generator held: "
-            "for a run that starts from a model (GAN kinds)"
-        )
-        self.ramp_spin = QSpinBox(box)
-        self.ramp_spin.setRange(0, 1_000_000)
-        self.ramp_spin.setSpecialValueText("none")
-        self.ramp_spin.setToolTip(
-            "Generator steps (after the D warm-up) over which its learning rate rises from 0 "
-            "to the full rate: for a run that starts from a model (GAN kinds)"
-        )
+        self.warmup_spin = _count_spin(
+            box, "none", "Iterations at the start that train the discriminator only, the "
+            "generator held: for a run that starts from a model (GAN kinds)",
+        )  # fmt: skip
+        self.ramp_spin = _count_spin(
+            box, "none", "Generator steps (after the D warm-up) over which its learning rate "
+            "rises from 0 to the full rate: for a run that starts from a model (GAN kinds)",
+        )  # fmt: skip
         init_row = QHBoxLayout()
         init_row.addWidget(self.init_edit, stretch=1)
         init_row.addWidget(self.init_button)
@@ -352,14 +355,11 @@ class TrainingPanel(QWidget):
         self.ema_spin.setToolTip(
             "Decay of the generator's weight average that samples come from (0: the raw weights)"
         )
-        self.eval_spin = QSpinBox(box)
-        self.eval_spin.setRange(0, 1_000_000)
+        self.eval_spin = _count_spin(
+            box, "off", "Score the sampling weights (Accuracy, FID_w) on a validation split "
+            "every this many iterations, where a recogniser fits the data (0: off)",
+        )  # fmt: skip
         self.eval_spin.setValue(DEFAULT_EVAL_EVERY)
-        self.eval_spin.setSpecialValueText("off")
-        self.eval_spin.setToolTip(
-            "Score the sampling weights (Accuracy, FID_w) on a validation split every this "
-            "many iterations, where a recogniser fits the data (0: off)"
-        )
         form.addRow("Kernels", self.kernels_box)
         form.addRow("Precision", self.precision_box)
         form.addRow("Weight average", self.ema_spin)
