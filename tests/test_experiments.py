@@ -963,3 +963,24 @@ def test_the_papers_orderings_are_read_against_the_seed_spread(tmp_path):
     text = table_markdown(table)
     assert "| FID_m ↓ | other | Small model | reversed |" in text
     assert "Of 5 pairs: 1 holds, 1 reversed, 1 within spread, 2 not measured." in text
+
+
+def test_figure_draws_a_spread_only_for_rows_with_two_seeds(tmp_path):
+    from matplotlib.container import ErrorbarContainer
+
+    from viewers.table_plot import table_figure
+
+    config = load_table(write_table(tmp_path))
+    reports = {"small": {0: fake_report(0.5, 9.0), 1: fake_report(0.625, 12.5)},
+               "other": {0: fake_report(0.4, 20.0)}}  # fmt: skip
+    fig = table_figure(aggregate(config, reports))
+    accuracy = fig.axes[0]
+    bars = [c for c in accuracy.containers if not isinstance(c, ErrorbarContainer)]
+    assert [round(b.get_height(), 6) for b in bars[0]] == [56.25, 40.0]
+    (spread,) = [c for c in accuracy.containers if isinstance(c, ErrorbarContainer)]
+    (segments,) = spread.lines[2]
+    (((x0, low), (x1, high)),) = segments.get_segments()  # one error bar, on the first row
+    std = np.std([50.0, 62.5], ddof=1)
+    assert (x0, x1) == (0, 0) and (low, high) == pytest.approx((56.25 - std, 56.25 + std))
+    notes = [(t.get_position(), t.get_text()) for t in accuracy.texts]
+    assert notes == [((1, 40.0), "n = 1")]

@@ -1,6 +1,7 @@
 """A static figure of an experiment table (the JSON of
 `core.experiments.tabulation.aggregate`): one panel per metric, one bar per row (mean over
-seeds, error bar: sample standard deviation), the real reference as a dashed line."""
+seeds; error bar: sample standard deviation, where two or more seeds finished), the real
+reference as a dashed line."""
 
 from __future__ import annotations
 
@@ -11,8 +12,16 @@ from core.atomic import atomic_path
 
 
 def plot_table(table: dict, out: str | os.PathLike) -> None:
-    """Write the figure as PNG. Rows without a finished seed get no bar ("not measured"), nor
-    rows whose reports lack the score ("not in its reports")."""
+    """Write `table_figure(table)` as PNG."""
+    fig = table_figure(table)
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, format="png")
+
+
+def table_figure(table: dict):
+    """The figure (a matplotlib `Figure` on the Agg canvas). Rows without a finished seed get
+    no bar ("not measured"), nor rows whose reports lack the score ("not in its reports");
+    a row with one seed gets "n = 1" above its bar instead of an error bar."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg  # Agg only, no pyplot state
     from matplotlib.figure import Figure
 
@@ -28,14 +37,21 @@ def plot_table(table: dict, out: str | os.PathLike) -> None:
     for index, metric in enumerate(metrics):
         ax = fig.add_subplot(lines, columns, index + 1)
         key = metric["key"]
-        means = [row["metrics"][key]["mean"] for row in rows]
-        spreads = [row["metrics"][key]["std"] or 0.0 for row in rows]
-        heights = [0.0 if m is None else m for m in means]
-        ax.bar(positions, heights, yerr=spreads, capsize=3, color="tab:blue", alpha=0.8)
-        for x, mean, row in zip(positions, means, rows, strict=True):
-            if mean is None:  # no finished seed, or reports from before this score existed
+        summaries = [row["metrics"][key] for row in rows]
+        heights = [s["mean"] or 0.0 for s in summaries]
+        ax.bar(positions, heights, color="tab:blue", alpha=0.8)
+        ax.set_ymargin(0.12)  # room above the tallest bar for its "n = 1"
+        spread = [(x, s) for x, s in zip(positions, summaries, strict=True) if s["n"] >= 2]
+        if spread:  # a spread needs two seeds: a row with one gets "n = 1", not a flat cap
+            ax.errorbar([x for x, _ in spread], [s["mean"] for _, s in spread],
+                        yerr=[s["std"] for _, s in spread], fmt="none", ecolor="black",
+                        capsize=3, linewidth=1)  # fmt: skip
+        for x, summary, row in zip(positions, summaries, rows, strict=True):
+            if summary["mean"] is None:  # no finished seed, or reports older than this score
                 text = "not in its reports" if row["seeds"] else "not measured"
                 ax.text(x, 0, text, rotation=90, ha="center", va="bottom", fontsize=7)
+            elif summary["n"] == 1:
+                ax.text(x, summary["mean"], "n = 1", ha="center", va="bottom", fontsize=7)
         real = table["real"][key]["mean"]
         if real is not None:
             ax.axhline(real, color="tab:green", linestyle="--", linewidth=1, label="real")
@@ -48,5 +64,4 @@ def plot_table(table: dict, out: str | os.PathLike) -> None:
     fig.suptitle(f"{table['title']} ({table['iterations']:,} iterations, seeds {seeds}; "
                  "mean ± sample std)", fontsize=9)  # fmt: skip
     fig.tight_layout()
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, format="png")
+    return fig
