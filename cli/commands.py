@@ -400,6 +400,10 @@ def _add_train_arguments(t: argparse.ArgumentParser) -> None:
                          help="with --keep-best: pass over weights whose validation Accuracy "
                          "is below A (a fraction, e.g. 0.9) while any has reached it "
                          "(default 0); --resume keeps the run's own unless given")  # fmt: skip
+    quality.add_argument("--keep-best-min-class-accuracy", type=float, default=None, metavar="A",
+                         help="with --keep-best: pass over weights whose worst class's "
+                         "validation Accuracy is below A (e.g. 0.7) while any has reached it "
+                         "(default 0); --resume keeps the run's own unless given")  # fmt: skip
     quality.add_argument("--keep-best-diversity-within", type=float, default=None, metavar="F",
                          help="with --keep-best: pass over weights whose validation Diversity "
                          "is more than F (a fraction, e.g. 0.15) from the real one while any "
@@ -547,7 +551,7 @@ def _stop_on_signals(trainer, distributed: bool):
 def _training_config(args: argparse.Namespace, kind, saved: dict, training_fields: dict, out: Path):
     """The `TrainingConfig` of this run: each setting as given on the command line, else the
     resumed run's own (``saved``), else the model kind's published default."""
-    from core.training import TrainingConfig
+    from core.training import KEEP_BEST_FILTERS, TrainingConfig
 
     def own(given, field: str, default):
         """A flag given on the command line, else the resumed run's own, else `default`."""
@@ -560,8 +564,8 @@ def _training_config(args: argparse.Namespace, kind, saved: dict, training_field
     keep_best = own(args.keep_best, "keep_best", None) if eval_every else args.keep_best
     if keep_best and not eval_every:
         raise UsageError("--keep-best needs --eval-every > 0")
-    filters = {}  # keep-best's accuracy floor and diversity band: fractions, with keep-best
-    for field in ("keep_best_min_accuracy", "keep_best_diversity_within"):
+    filters = {}  # keep-best's accuracy floors and diversity band: fractions, with keep-best
+    for field in KEEP_BEST_FILTERS:
         flag, given = "--" + field.replace("_", "-"), getattr(args, field)
         value = own(given, field, 0.0)
         if given is not None and not 0.0 <= value <= 1.0:

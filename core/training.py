@@ -61,6 +61,12 @@ from core.warm_start import initial_weights
 LossKind = Literal["hinge", "wgan-gp"]
 BEST = "best"  # the run folder's sub-folder for the best-scoring sampling weights
 KEEP_BEST = ("fid_w", "accuracy", "fid_a")  # fid_a: several persons only
+# keep-best's filters, fractions in [0, 1] (0: off): TrainingConfig's fields of these names
+KEEP_BEST_FILTERS = (
+    "keep_best_min_accuracy",
+    "keep_best_min_class_accuracy",
+    "keep_best_diversity_within",
+)
 TWO_VIEW_LOSSES = ("joint", "separate")
 # keep-best passes over weights whose closest two persons are this much closer than the
 # validation split's (median ratio; near 0: one person drawn twice, which recogniser scores
@@ -139,6 +145,9 @@ class TrainingConfig:
     # keep-best passes over weights whose validation Accuracy is below this fraction while
     # any score has reached it (0: no floor); the acceptance bars ask for both Accuracy and FID
     keep_best_min_accuracy: float = 0.0
+    # likewise for weights whose worst class's validation Accuracy is below this fraction (0:
+    # no floor); the bars ask for every class at 70 % or more
+    keep_best_min_class_accuracy: float = 0.0
     # likewise for weights whose validation diversity ratio (generated over real) is more than
     # this fraction away from 1 (0: no band); the bars ask for Diversity within 15 % of real
     keep_best_diversity_within: float = 0.0
@@ -174,19 +183,12 @@ class TrainingConfig:
             )
         if self.keep_best and not self.eval_every:
             raise ValueError("keep_best needs eval_every > 0 (the scores it keeps the best of)")
-        if not 0.0 <= self.keep_best_min_accuracy <= 1.0:
-            raise ValueError(
-                f"keep_best_min_accuracy must be in [0, 1], got {self.keep_best_min_accuracy}"
-            )
-        if self.keep_best_min_accuracy and not self.keep_best:
-            raise ValueError("keep_best_min_accuracy needs keep_best (the scores it filters)")
-        if not 0.0 <= self.keep_best_diversity_within <= 1.0:
-            raise ValueError(
-                "keep_best_diversity_within must be in [0, 1], got "
-                f"{self.keep_best_diversity_within}"
-            )
-        if self.keep_best_diversity_within and not self.keep_best:
-            raise ValueError("keep_best_diversity_within needs keep_best (the scores it filters)")
+        for name in KEEP_BEST_FILTERS:
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {value}")
+            if value and not self.keep_best:
+                raise ValueError(f"{name} needs keep_best (the scores it filters)")
         if self.d_filter_norm not in ("per-joint", "stack"):
             raise ValueError(
                 f"d_filter_norm must be 'per-joint' or 'stack', got {self.d_filter_norm!r}"
@@ -218,14 +220,8 @@ class TrainingConfig:
 
     def without_scoring(self) -> TrainingConfig:
         """This config with the in-training scores off, and with them what depends on them
-        (keep-best, its accuracy floor and its diversity band)."""
-        return replace(
-            self,
-            eval_every=0,
-            keep_best=None,
-            keep_best_min_accuracy=0.0,
-            keep_best_diversity_within=0.0,
-        )
+        (keep-best and its filters)."""
+        return replace(self, eval_every=0, keep_best=None, **dict.fromkeys(KEEP_BEST_FILTERS, 0.0))
 
 
 # Runs saved before `d_filter_norm` existed trained their discriminator with this one.
@@ -759,19 +755,23 @@ class Trainer:
     def _rank(self, scores: dict) -> tuple[float, ...]:
         """Higher is better, by ``keep_best`` (accuracy: ties broken by the lower FID_w),
         after the persons being apart (`MIN_CLOSEST_PAIR_RATIO`; one person always is), then
-        the Accuracy reaching ``keep_best_min_accuracy``, then the diversity ratio within
-        ``keep_best_diversity_within`` of 1 (scores without a ratio, from older runs, are not
-        within a band; without a band, every score is)."""
+        the Accuracy reaching ``keep_best_min_accuracy``, then the worst class's reaching
+        ``keep_best_min_class_accuracy``, then the diversity ratio within
+        ``keep_best_diversity_within`` of 1 (scores without the worst class or the ratio, from
+        older runs, are not known to pass a filter; with a filter off, every score does)."""
+        config = self.config
         apart = float(scores.get("val_closest_pair_ratio", 1.0) >= MIN_CLOSEST_PAIR_RATIO)
-        accurate = float(scores["val_accuracy"] >= self.config.keep_best_min_accuracy)
-        band = self.config.keep_best_diversity_within
-        ratio = scores.get("val_diversity_ratio")
+        accurate = float(scores["val_accuracy"] >= config.keep_best_min_accuracy)
+        floor, worst = config.keep_best_min_class_accuracy, scores.get("val_worst_class_accuracy")
+        every_class = float(not floor or (worst is not None and worst >= floor))
+        band, ratio = config.keep_best_diversity_within, scores.get("val_diversity_ratio")
         varied = float(not band or (ratio is not None and abs(ratio - 1.0) <= band))
-        if self.config.keep_best == "accuracy":
-            return (apart, accurate, varied, scores["val_accuracy"], -scores["val_fid_w"])
-        if self.config.keep_best == "fid_a":
-            return (apart, accurate, varied, -scores["val_fid_a"])
-        return (apart, accurate, varied, -scores["val_fid_w"])
+        passed = (apart, accurate, every_class, varied)
+        if config.keep_best == "accuracy":
+            return (*passed, scores["val_accuracy"], -scores["val_fid_w"])
+        if config.keep_best == "fid_a":
+            return (*passed, -scores["val_fid_a"])
+        return (*passed, -scores["val_fid_w"])
 
     def _save_best(
         self, row: dict, scores: ValidationScores, weights: torch.nn.Module, which: str
@@ -788,6 +788,7 @@ class Trainer:
         self.best = kept
         best = {"iteration": self.iteration, "keep_best": self.config.keep_best,
                 "min_accuracy": self.config.keep_best_min_accuracy,
+                "min_class_accuracy": self.config.keep_best_min_class_accuracy,
                 "diversity_within": self.config.keep_best_diversity_within, "weights": which,
                 "kept": kept, "scores": row}  # fmt: skip
         write_text_atomic(folder / "best.json", json.dumps(best, indent=2) + "\n")

@@ -169,7 +169,7 @@ def test_weights_that_draw_a_person_twice_are_not_kept_while_others_keep_them_ap
     resumed = make_trainer(tmp_path, iterations=2, dataset=training, validation=validation,
                            eval_every=2, eval_per_class=2, keep_best="fid_w")  # fmt: skip
     resumed.resume()
-    assert resumed._rank(resumed.best) == (1.0, 1.0, 1.0, -7.0)
+    assert resumed._rank(resumed.best) == (1.0, 1.0, 1.0, 1.0, -7.0)
 
 
 def test_an_accuracy_floor_passes_over_inaccurate_weights_while_others_reach_it(
@@ -194,11 +194,36 @@ def test_an_accuracy_floor_passes_over_inaccurate_weights_while_others_reach_it(
                            eval_every=2, eval_per_class=2,
                            **{**settings, "keep_best_min_accuracy": 0.95})  # fmt: skip
     resumed.resume()
-    assert resumed._rank(resumed.best) == (1.0, 0.0, 1.0, -7.0)
+    assert resumed._rank(resumed.best) == (1.0, 0.0, 1.0, 1.0, -7.0)
     with pytest.raises(ValueError, match=r"keep_best_min_accuracy must be in \[0, 1\], got 1.5"):
         TrainingConfig(eval_every=2, keep_best="fid_w", keep_best_min_accuracy=1.5)
     with pytest.raises(ValueError, match="keep_best_min_accuracy needs keep_best"):
         TrainingConfig(eval_every=2, keep_best_min_accuracy=0.9)
+
+
+def test_a_class_floor_passes_over_weights_that_miss_a_class(tmp_path, synthetic_run_data):
+    trainer, probe = keep_best_probe(
+        tmp_path, synthetic_run_data, keep_best="fid_w", keep_best_min_class_accuracy=0.7
+    )
+
+    def kept_after(worst: float, fid_w: float, iteration: int) -> int:
+        scores = ValidationScores(iteration, 0.95, fid_w, 9.0, worst_class="kick",
+                                  worst_class_accuracy=worst)  # fmt: skip
+        return probe(scores)
+
+    assert kept_after(0.2, 8.0, 10) == 10  # nothing better yet: kept, though a class is missed
+    assert kept_after(0.4, 7.5, 15) == 15  # both below the floor: the lower FID wins
+    assert kept_after(0.75, 9.0, 20) == 20  # every class at the floor beats below it
+    assert kept_after(0.5, 1.0, 30) == 20  # a far lower FID, a class missed: not kept
+    assert kept_after(0.7, 8.5, 40) == 40  # at the bound, and a lower FID
+    best = json.loads((tmp_path / BEST / "best.json").read_text())
+    assert best["min_class_accuracy"] == 0.7 and best["kept"]["val_worst_class_accuracy"] == 0.7
+    # a row without a worst class (an older run) is not known to reach the floor
+    assert trainer._rank({"val_accuracy": 1.0, "val_fid_w": 2.0}) == (1.0, 1.0, 0.0, 1.0, -2.0)
+    with pytest.raises(ValueError, match=r"keep_best_min_class_accuracy must be in \[0, 1\]"):
+        TrainingConfig(eval_every=2, keep_best="fid_w", keep_best_min_class_accuracy=70.0)
+    with pytest.raises(ValueError, match="keep_best_min_class_accuracy needs keep_best"):
+        TrainingConfig(eval_every=2, keep_best_min_class_accuracy=0.7)
 
 
 def test_a_diversity_band_passes_over_weights_too_narrow_or_too_wide(tmp_path, synthetic_run_data):
@@ -219,15 +244,16 @@ def test_a_diversity_band_passes_over_weights_too_narrow_or_too_wide(tmp_path, s
     assert best["diversity_within"] == 0.15 and best["kept"]["val_diversity_ratio"] == 1.15
     # a kept row of an older run (no ratio) is not known to be within a band, and without a
     # band every row is
-    assert trainer._rank({"val_accuracy": 1.0, "val_fid_w": 2.0}) == (1.0, 1.0, 0.0, -2.0)
+    assert trainer._rank({"val_accuracy": 1.0, "val_fid_w": 2.0}) == (1.0, 1.0, 1.0, 0.0, -2.0)
     plain = make_trainer(tmp_path / "plain", iterations=2, eval_every=2, keep_best="fid_w")
-    assert plain._rank({"val_accuracy": 1.0, "val_fid_w": 2.0}) == (1.0, 1.0, 1.0, -2.0)
+    assert plain._rank({"val_accuracy": 1.0, "val_fid_w": 2.0}) == (1.0, 1.0, 1.0, 1.0, -2.0)
     with pytest.raises(ValueError, match=r"keep_best_diversity_within must be in \[0, 1\]"):
         TrainingConfig(eval_every=2, keep_best="fid_w", keep_best_diversity_within=-0.1)
     with pytest.raises(ValueError, match="keep_best_diversity_within needs keep_best"):
         TrainingConfig(eval_every=2, keep_best_diversity_within=0.15)
     assert TrainingConfig(eval_every=2, keep_best="fid_w", keep_best_diversity_within=0.15,
-                          keep_best_min_accuracy=0.9).without_scoring() == TrainingConfig()  # fmt: skip
+                          keep_best_min_accuracy=0.9, keep_best_min_class_accuracy=0.7
+                          ).without_scoring() == TrainingConfig()  # fmt: skip
 
 
 def test_the_diversity_band_on_the_command_line(tmp_path, capsys):
@@ -245,17 +271,16 @@ def test_the_diversity_band_on_the_command_line(tmp_path, capsys):
     assert "--keep-best-diversity-within F" in _train_help(capsys)
 
 
-def test_the_accuracy_floor_on_the_command_line(tmp_path, capsys):
+@pytest.mark.parametrize("flag", ["--keep-best-min-accuracy", "--keep-best-min-class-accuracy"])
+def test_the_accuracy_floors_on_the_command_line(tmp_path, capsys, flag):
     base = ["train", "--data", "synthetic", "--persons", "1", "--iterations", "1",
             "--out", str(tmp_path / "r")]  # fmt: skip
-    assert main([*base, "--keep-best-min-accuracy", "0.9"]) == 2
-    assert capsys.readouterr().err.strip() == "error: --keep-best-min-accuracy needs --keep-best"
-    assert main([*base, "--keep-best", "fid_w", "--keep-best-min-accuracy", "90"]) == 2
-    assert capsys.readouterr().err.strip() == (
-        "error: --keep-best-min-accuracy 90.0: a fraction in [0, 1]"
-    )
+    assert main([*base, flag, "0.9"]) == 2
+    assert capsys.readouterr().err.strip() == f"error: {flag} needs --keep-best"
+    assert main([*base, "--keep-best", "fid_w", flag, "90"]) == 2
+    assert capsys.readouterr().err.strip() == f"error: {flag} 90.0: a fraction in [0, 1]"
     assert not (tmp_path / "r").exists()
-    assert "--keep-best-min-accuracy A" in _train_help(capsys)
+    assert f"{flag} A" in _train_help(capsys)
 
 
 def _train_help(capsys) -> str:
