@@ -45,6 +45,7 @@ from core.experiments.run_folders import (
     finished_evaluations,
     lock_holder,
     logged_progress,
+    recognizer_files,
     record_cost,
     run_state,
     stamp_evaluation,
@@ -267,6 +268,7 @@ class TableRunner:
         self._stopping = False
         self._inputs_made: bool | None = None  # the evaluation prerequisites; None: unsettled
         self._waiting: list[_Job] = []  # trained, their evaluation waiting for those
+        self._finished: list[_Job] = []  # done when planned: a recogniser made later may undo it
 
     def jobs_to_do(self) -> list[_Job]:
         """Every run folder of the tables, in table order, with the rows that need it;
@@ -327,10 +329,11 @@ class TableRunner:
         waiting until they are made."""
         if not self.make_prerequisites(for_training=True):
             return self.report
-        todo, elsewhere = [], 0
+        todo, elsewhere, self._finished = [], 0, []
         for job in self.jobs_to_do():
             if all(status == "done" for status in job.statuses):
                 self.report["skipped"].append(job.name)
+                self._finished.append(job)
             elif "running" in job.statuses:
                 self.say(f"{job.name}: another runner is working on it, left alone")
                 self.report["skipped"].append(job.name)
@@ -366,8 +369,25 @@ class TableRunner:
             made = self.make_prerequisites(for_training=False)
         except _Stopped:
             made = False
+        again = self._rescored() if made else []
         with self._guard:
             self._inputs_made = made
+            self._waiting.extend(again)
+
+    def _rescored(self) -> list[_Job]:
+        """The runs found finished whose reports were scored with other weights than the
+        recognisers' now (one retrained on a new machine need not be the same): they are
+        trained again where their run folder is gone, and evaluated again."""
+        again = []
+        for job in self._finished:
+            states = [run_state(self.runs, c, r, job.seed, self.results) for c, r in job.users]
+            stale = [s.detail for s in states if s.status != "done"]
+            if stale:
+                self.say(f"{job.name}: no longer finished ({stale[0]}); trained and evaluated "
+                         "again")  # fmt: skip
+                self.report["skipped"].remove(job.name)
+                again.append(job)
+        return again
 
     def _released(self) -> list[_Job]:
         """The trained runs that waited for the evaluation prerequisites, once those are
@@ -697,11 +717,16 @@ def cmd_status(args: argparse.Namespace) -> int:
                 made = "missing (run makes it first)"
             print(f"prerequisite {prerequisite.output}: {made}")
         width = max(len(row.name) for row in config.rows)
+        remade = {Path(p.output) for p in config.prerequisites if not Path(p.output).exists()}
         for state in states:
             progress = f"{state.iteration or 0}/{config.iterations}"
             detail = state.detail
             if state.status == "done":
                 progress = f"{config.iterations}/{config.iterations}"
+                files = recognizer_files(config, config.row(state.row)).values()
+                if remade.intersection(files):
+                    detail += ("; its recogniser is made again first, and the run is done again "
+                               "if the new weights differ")  # fmt: skip
             elif state.status == "running" and (logged := logged_progress(state.path)):
                 progress = f"{logged[0]}/{config.iterations}"
                 detail = _time_left(logged, config.iterations, state.iteration)

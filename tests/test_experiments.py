@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from core.data.cache import file_sha256
 from core.experiments.run_folders import (
     evaluation_stamp,
     finished_costs,
@@ -398,14 +399,20 @@ FAKE_MAIN = textwrap.dedent(
             out.mkdir(parents=True)
         else:
             out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_bytes(b"weights")
+            out.write_bytes(os.environ.get("FAKE_RECOGNIZER_BYTES", "weights").encode())
             with open(os.environ["FAKE_CALLS"], "a") as calls:
                 calls.write(json.dumps(["(recogniser written)"]) + "\\n")
     if argv[0] == "evaluate":
         seed = int(Path(value("--checkpoint")).parent.name.removeprefix("seed"))
         section = {"accuracy": 0.5 + 0.1 * seed, "fid_w": 3.0 + seed, "fid_m": 6.0, "fid_a": None,
                    "diversity": {"mean": 5.0}, "multimodality": {"mean": 1.0}}
-        Path(value("--out")).write_text(json.dumps({"generated": section, "real": section}))
+        report = {"generated": section, "real": section}
+        recognizer = Path(value("--recognizer"))
+        if recognizer.is_file():  # as `evaluate` records it
+            import hashlib
+            report.update(recognizer=str(recognizer),
+                          recognizer_sha256=hashlib.sha256(recognizer.read_bytes()).hexdigest())
+        Path(value("--out")).write_text(json.dumps(report))
     """
 )
 
@@ -733,6 +740,54 @@ def test_runs_train_beside_the_recogniser_and_are_evaluated_once_it_is_written(
     assert sorted(report["failed"]) == sorted([config.prerequisites[1].output,
                                                *report["trained"]])  # fmt: skip
     assert "evaluate" not in [c[0] for c in calls()]
+
+
+def test_reports_scored_by_a_recogniser_since_retrained_are_done_again(
+    tmp_path, fake_main, monkeypatch, capsys
+):
+    import shutil
+
+    from cli.experiment import load_checked
+
+    main, calls = fake_main
+    config = load_checked(write_table(tmp_path, _with_prerequisites(tmp_path)))
+    runs, results = tmp_path / "runs", tmp_path / "results"
+    weights, small = Path(config.prerequisites[1].output), config.rows[0]
+    _runner(config, runs, main, results=results).run()
+    calls()
+    kept = json.loads((results_folder(results, config, small, 0) / config.evaluation_file(small))
+                      .read_text())  # fmt: skip
+    assert kept["recognizer_sha256"] == file_sha256(weights)
+    # the same recogniser file, retrained with other weights: a finished run folder is
+    # evaluated again, not trained again
+    weights.write_bytes(b"other weights")
+    (state, *_) = table_states(runs, config, results)
+    assert (state.status, state.detail) == ("trained", f"evaluated with other weights of {weights}")
+    # a new machine: only the results are left, and the recogniser is made again there
+    shutil.rmtree(runs)
+    weights.unlink()
+    assert [s.status for s in table_states(runs, config, results)] == ["done"] * 4  # can't tell
+    import main as entry
+
+    assert entry.main(["experiment", "status", str(config.path), "--runs", str(runs),
+                       "--results", str(results)]) == 0  # fmt: skip
+    printed = capsys.readouterr().out
+    assert printed.count("its recogniser is made again first, and the run is done again if") == 4
+    monkeypatch.setenv("FAKE_RECOGNIZER_BYTES", "retrained elsewhere")
+    report = _runner(config, runs, main, results=results).run()
+    assert report["skipped"] == [] and report["failed"] == []
+    assert len(report["trained"]) == len(report["evaluated"]) == 4
+    order = [c[0] for c in calls()]
+    assert order.index("(recogniser written)") < order.index("train")
+    rescored = json.loads((results_folder(results, config, small, 0) / config.evaluation_file(small))
+                          .read_text())  # fmt: skip
+    assert rescored["recognizer_sha256"] == file_sha256(weights) != kept["recognizer_sha256"]
+    # made again with the same weights (the same machine and precision): nothing to redo
+    shutil.rmtree(runs)
+    weights.unlink()
+    report = _runner(config, runs, main, results=results).run()
+    assert len(report["skipped"]) == 4 and report["trained"] == report["evaluated"] == []
+    assert [c[0] for c in calls()] == ["train-recognizer", "(recogniser written)"]
 
 
 def test_stopping_the_runner_stops_the_prerequisite_it_runs(tmp_path, fake_main, monkeypatch):

@@ -148,6 +148,53 @@ def evaluation_stamp(config: TableConfig, row: Row, seed: int) -> dict:
             "evaluation_hash": config.evaluation_hash(row), "iterations": config.iterations}  # fmt: skip
 
 
+def recognizer_files(config: TableConfig, row: Row) -> dict[str, Path]:
+    """The recogniser files the row's evaluation scores with, by report field
+    (``"recognizer"``, ``"single_person_recognizer"``): ``"default"`` resolved to the
+    shipped one; ``"auto"`` and ``"none"`` name no file."""
+    from core.recognition import default_recognizer_path  # torch, only when a report is read
+
+    specs = {"recognizer": (config.recognizer_of(row), config.persons_of(row)),
+             "single_person_recognizer": (config.evaluation.single_person_recognizer, 1)}  # fmt: skip
+    files = {}
+    for key, (spec, persons) in specs.items():
+        if spec == "default":
+            files[key] = default_recognizer_path(persons)
+        elif spec not in ("auto", "none"):
+            files[key] = Path(spec)
+    return files
+
+
+_digests: dict[tuple, str] = {}  # (path, size, mtime) → sha256: status reads many reports
+
+
+def _sha256_of(path: Path) -> str | None:
+    from core.data.cache import file_sha256
+
+    try:
+        stat = path.stat()
+    except OSError:
+        return None
+    key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+    if key not in _digests:
+        _digests[key] = file_sha256(path)
+    return _digests[key]
+
+
+def rescored_recognizers(report: dict, config: TableConfig, row: Row) -> list[str]:
+    """The recogniser files of the row whose weights are not the ones the report was scored
+    with (its recorded sha256): retrained since, on another machine or another precision,
+    so the report no longer counts. A file not there yet, or a report that recorded no
+    sha256, is not held against it."""
+    changed = []
+    for key, path in recognizer_files(config, row).items():
+        recorded = report.get(f"{key}_sha256")
+        now = _sha256_of(path) if recorded else None
+        if now is not None and now != recorded:
+            changed.append(str(path))
+    return changed
+
+
 def results_folder(results: str | os.PathLike, config: TableConfig, row: Row, seed: int) -> Path:
     return Path(results) / config.run_key(row) / f"seed{seed}"
 
@@ -155,14 +202,24 @@ def results_folder(results: str | os.PathLike, config: TableConfig, row: Row, se
 def archived_report(
     results: str | os.PathLike | None, config: TableConfig, row: Row, seed: int
 ) -> dict | None:
-    """The run's stamped evaluation report from its results folder, when it is there and
-    carries this table's stamp (training and evaluation hashes, budget); else None."""
+    """The run's stamped evaluation report from its results folder, when it is there,
+    carries this table's stamp (training and evaluation hashes, budget) and was scored by
+    the recognisers' present weights; else None."""
+    return _archived(results, config, row, seed)[0]
+
+
+def _archived(results, config: TableConfig, row: Row, seed: int) -> tuple[dict | None, str]:
+    """`archived_report`, and why a stamped report there does not count ("" if none is)."""
     if results is None:
-        return None
-    report = _read_json(results_folder(results, config, row, seed) / config.evaluation_file(row))
+        return None, ""
+    folder = results_folder(results, config, row, seed)
+    report = _read_json(folder / config.evaluation_file(row))
     if report is None or report.get("experiment") != evaluation_stamp(config, row, seed):
-        return None
-    return report
+        return None, ""
+    changed = rescored_recognizers(report, config, row)
+    if changed:
+        return None, f"{folder}: scored with other weights of {', '.join(changed)}"
+    return report, ""
 
 
 def archive_run(results: str | os.PathLike, config: TableConfig, row: Row, seed: int,
@@ -187,7 +244,8 @@ def run_state(runs: str | os.PathLike, config: TableConfig, row: Row, seed: int,
     def state(status: str, detail: str = "") -> RunState:
         return RunState(row.name, seed, run, status, iteration, detail)
 
-    if archived_report(results, config, row, seed) is not None:
+    archived, stale = _archived(results, config, row, seed)
+    if archived is not None:
         kept = results_folder(results, config, row, seed)
         return RunState(row.name, seed, run, "done", iteration, f"results in {kept}", kept)
     marker = _read_json(run / EXPERIMENT_FILE)
@@ -209,11 +267,14 @@ def run_state(runs: str | os.PathLike, config: TableConfig, row: Row, seed: int,
     if iteration == config.iterations:
         report = _read_json(run / config.evaluation_file(row))
         if report is not None and report.get("experiment") == evaluation_stamp(config, row, seed):
-            return state("done")
-        return state("trained")
+            changed = rescored_recognizers(report, config, row)
+            if not changed:
+                return state("done")
+            return state("trained", f"evaluated with other weights of {', '.join(changed)}")
+        return state("trained", stale)
     if iteration is not None:
-        return state("partial")
-    return state("missing")
+        return state("partial", stale)
+    return state("missing", stale)
 
 
 def table_states(runs: str | os.PathLike, config: TableConfig,
