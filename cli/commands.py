@@ -743,7 +743,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     gan_settings = {"--d-warmup": args.d_warmup, "--g-lr-warmup": args.g_lr_warmup,
                     "--d-lr": args.d_lr}  # fmt: skip
     for flag, value in gan_settings.items():
-        if value is not None and value != 0 and kind.family != "gan":
+        if value and kind.family != "gan":
             raise UsageError(f"{flag}: model {kind.name} has no discriminator")
     for flag in ("--d-warmup", "--g-lr-warmup"):  # counts of iterations
         value = gan_settings[flag]

@@ -213,13 +213,20 @@ def _archived(results, config: TableConfig, row: Row, seed: int) -> tuple[dict |
     if results is None:
         return None, ""
     folder = results_folder(results, config, row, seed)
-    report = _read_json(folder / config.evaluation_file(row))
-    if report is None or report.get("experiment") != evaluation_stamp(config, row, seed):
-        return None, ""
-    changed = rescored_recognizers(report, config, row)
+    report, changed = _stamped_report(folder, config, row, seed)
     if changed:
         return None, f"{folder}: scored with other weights of {', '.join(changed)}"
     return report, ""
+
+
+def _stamped_report(folder: Path, config: TableConfig, row: Row, seed: int):
+    """The report in ``folder`` that carries this table's stamp (else None), and the
+    recogniser files holding other weights since it was scored (`rescored_recognizers`;
+    it counts only without any)."""
+    report = _read_json(folder / config.evaluation_file(row))
+    if report is None or report.get("experiment") != evaluation_stamp(config, row, seed):
+        return None, []
+    return report, rescored_recognizers(report, config, row)
 
 
 def archive_run(results: str | os.PathLike, config: TableConfig, row: Row, seed: int,
@@ -265,11 +272,10 @@ def run_state(runs: str | os.PathLike, config: TableConfig, row: Row, seed: int,
     if lock_holder(run) is not None:
         return state("running")
     if iteration == config.iterations:
-        report = _read_json(run / config.evaluation_file(row))
-        if report is not None and report.get("experiment") == evaluation_stamp(config, row, seed):
-            changed = rescored_recognizers(report, config, row)
-            if not changed:
-                return state("done")
+        report, changed = _stamped_report(run, config, row, seed)
+        if report is not None and not changed:
+            return state("done")
+        if changed:
             return state("trained", f"evaluated with other weights of {', '.join(changed)}")
         return state("trained", stale)
     if iteration is not None:
