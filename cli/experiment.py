@@ -3,8 +3,10 @@ file (`core.experiments` reads it and renders the results).
 
 ``run`` trains every (row, seed) that is not finished, each as a ``main.py train``
 subprocess (``--resume`` where a checkpoint below the budget exists), evaluates each
-trained run with ``main.py evaluate``, then writes the table. The subprocesses' output goes
-to the run folder's ``train.log`` / ``evaluate.log``; the runner prints one line per event.
+trained run with ``main.py evaluate``, and writes the table anew after each evaluation
+(so a runner stopped by SIGTERM leaves it current) and once more at its end. The
+subprocesses' output goes to the run folder's ``train.log`` / ``evaluate.log``; the runner
+prints one line per event.
 A finished run (at the budget, its evaluation stamped with the row's hash) is never
 retrained; its results are copied to the committed results folder, where they count as
 finished on a machine that never had the run folder. A table's ``[[prerequisites]]``
@@ -32,6 +34,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
@@ -239,7 +242,9 @@ class TableRunner:
     A run folder that several rows need (the same data, persons, model and flags, in this
     table or another one given) is trained once and evaluated once per set of evaluation
     settings. ``main`` is the command that runs ``main.py`` (tests may pass another);
-    ``say`` gets one line per event. `run` returns ``{"trained": [...], "evaluated": [...],
+    ``say`` gets one line per event; ``on_evaluated(config)`` is called after each report
+    of that table is written (the command rewrites the table then, so that a runner stopped
+    later leaves it current). `run` returns ``{"trained": [...], "evaluated": [...],
     "skipped": [...], "failed": [...]}`` with ``row/seed<k>`` names (``table:row/seed<k>``
     where tables share a run)."""
 
@@ -247,7 +252,8 @@ class TableRunner:
                  threads: int | None = 1, main: tuple[str, ...] = MAIN_COMMAND,
                  say=None, results: Path | None = None,
                  rows: tuple[str, ...] | None = None,
-                 seeds: tuple[int, ...] | None = None) -> None:  # fmt: skip
+                 seeds: tuple[int, ...] | None = None,
+                 on_evaluated: Callable[[TableConfig], None] | None = None) -> None:  # fmt: skip
         self.configs = [configs] if isinstance(configs, TableConfig) else list(configs)
         self.runs, self.jobs, self.threads = Path(runs), jobs, threads
         self.results = None if results is None else Path(results)
@@ -260,7 +266,9 @@ class TableRunner:
         if seeds is not None:
             known_seeds = sorted({seed for config in self.configs for seed in config.seeds})
             _refuse_unknown("--seeds", "seed", seeds, known_seeds, names)
-        self.main, self.say = tuple(main), say or functools.partial(_say, threading.Lock())
+        self.main, self.say = tuple(main), say or _say_line
+        self.on_evaluated = on_evaluated
+        self._table_lock = threading.Lock()  # one table written at a time
         self.report: dict[str, list[str]] = {"trained": [], "evaluated": [], "skipped": [],
                                              "failed": []}  # fmt: skip
         self._children: set[subprocess.Popen] = set()
@@ -506,6 +514,9 @@ class TableRunner:
                 archive_run(self.results, config, row, job.seed, run)
             evaluated.add(report)
             self.say(f"{job.name}: done ({run / report})")
+            if self.on_evaluated is not None:
+                with self._table_lock:
+                    self.on_evaluated(config)
         if ran:
             self.report["evaluated"].append(job.name)
 
@@ -619,6 +630,21 @@ def write_table(config: TableConfig, runs: Path, out: Path | None, results: Path
     return paths
 
 
+def table_writer(args: argparse.Namespace, say) -> Callable[[TableConfig], None]:
+    """What `run` calls after each evaluation: the table written again from what is finished
+    (``args``: runs, out, results, force), or a line saying why it was not (the runs go on)."""
+
+    def rewrite(config: TableConfig) -> None:
+        try:
+            paths = write_table(config, args.runs, args.out, args.results, args.force)
+        except (ExperimentConfigError, OSError) as error:  # the runs matter more than it
+            say(f"{config.name}: table not written: {error}")
+        else:
+            say(f"{config.name}: wrote {', '.join(map(str, paths))}")
+
+    return rewrite
+
+
 def _finished_runs_listed(path: Path) -> int:
     """How many finished (row, seed) runs a table JSON lists (0 when it is unreadable)."""
     try:
@@ -631,6 +657,9 @@ def _finished_runs_listed(path: Path) -> int:
 def _say(lock: threading.Lock, line: str) -> None:
     with lock:  # one whole line at a time from the job threads
         print(line, flush=True)
+
+
+_say_line = functools.partial(_say, threading.Lock())
 
 
 def _row_names(text: str) -> tuple[str, ...]:
@@ -676,7 +705,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     for config in configs:
         check_inputs(config)
     runner = TableRunner(configs, args.runs, args.jobs, args.threads, results=args.results,
-                         rows=args.rows, seeds=args.seeds)  # fmt: skip
+                         rows=args.rows, seeds=args.seeds, say=_say_line,
+                         on_evaluated=table_writer(args, _say_line))  # fmt: skip
     previous = signal.signal(signal.SIGTERM, _raise_on_sigterm)  # stop the children too
     try:
         report = runner.run()

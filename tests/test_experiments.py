@@ -197,8 +197,10 @@ def test_aggregate_over_seeds_against_numpy(tmp_path):
     assert small["metrics"]["diversity"]["mean"] == pytest.approx(5 + np.mean(fids))
     assert "fid_a" not in small["metrics"]  # no report has FID^a
     assert other["seeds"] == [] and other["metrics"]["fid_w"]["n"] == 0
-    assert table["real"]["accuracy"]["mean"] == pytest.approx(99.0)
-    assert table["real"]["fid_w"]["std"] == 0.0
+    (real,) = table["references"]  # one number of persons, one recogniser: one reference
+    assert real["label"] == "Real (reference)" and real["rows"] == ["small", "other"]
+    assert real["metrics"]["accuracy"]["mean"] == pytest.approx(99.0)
+    assert real["metrics"]["fid_w"]["std"] == 0.0
     assert json.loads(json.dumps(table)) == table  # JSON as it is
     assert table["recognizers"] == [{"recognizer": None, "recognizer_sha256": None,
                                      "single_person_recognizer": None,
@@ -321,7 +323,7 @@ def test_distance_columns_show_generated_and_real_medians_where_reports_have_the
     assert small["nearest_clip"]["mean"] == pytest.approx(np.mean([0.19, 0.25]))
     assert small["nearest_clip"]["std"] == pytest.approx(np.std([0.19, 0.25], ddof=1))
     assert small["closest_pair"]["values"] == [0.70]  # the older report has no pair block
-    assert table["real"]["closest_pair"]["mean"] == 0.83
+    assert table["references"][0]["metrics"]["closest_pair"]["mean"] == 0.83
     lines = table_markdown(table).splitlines()
     header = next(line for line in lines if line.startswith("| row"))
     assert "Multimodality → | Nearest clip (m) → | Closest pair (m) → |" in header
@@ -586,6 +588,49 @@ def test_finished_runs_are_kept_in_results_and_count_without_their_run_folders(t
     assert json.loads(out.with_suffix(".json").read_text()) == second
     emptied = json.loads(write_outputs(config, runs, out, force=True)[1].read_text())
     assert emptied["cost"]["finished_runs"] == 0
+
+
+def test_the_table_is_written_again_after_each_evaluation(tmp_path, fake_main):
+    import argparse
+
+    from cli.experiment import TableRunner, table_writer
+
+    main, calls = fake_main
+    config = load_table(write_table(tmp_path))
+    runs, out = tmp_path / "runs", tmp_path / "out" / "tiny"
+    args = argparse.Namespace(runs=runs, out=out, results=None, force=False)
+    lines, listed = [], []
+
+    def say(line: str) -> None:
+        lines.append(line)
+        if line.startswith("tiny: wrote"):
+            table = json.loads(out.with_suffix(".json").read_text())
+            listed.append(sum(len(row["seeds"]) for row in table["rows"]))
+
+    TableRunner(config, runs, jobs=1, threads=1, main=main, say=say,
+                on_evaluated=table_writer(args, say)).run()  # fmt: skip
+    assert listed == [1, 2, 3, 4]  # a runner stopped after any run leaves the table current
+    assert f"tiny: wrote {out.with_suffix('.md')}" in lines[-1]
+    # a table listing more runs than are found is kept, with a line why; the runs go on
+    for path in runs.rglob("evaluation-*.json"):
+        path.unlink()
+    lines.clear()
+    TableRunner(config, runs, jobs=1, threads=1, main=main, say=say, rows=("small",),
+                seeds=(0,), on_evaluated=table_writer(args, say)).run()  # fmt: skip
+    assert [c[0] for c in calls() if c[0] == "evaluate"][-1:] == ["evaluate"]
+    assert lines[-1].startswith("tiny: table not written: ")
+    assert "tiny.json lists 4 finished runs" in lines[-1] and listed == [1, 2, 3, 4]
+    # a table that cannot be written (here: its folder is a file) does not stop the runs
+    blocked = argparse.Namespace(runs=runs, out=tmp_path / "a_file" / "tiny", results=None,
+                                 force=False)  # fmt: skip
+    (tmp_path / "a_file").write_text("")
+    for path in runs.rglob("evaluation-*.json"):
+        path.unlink()
+    lines.clear()
+    report = TableRunner(config, runs, jobs=1, threads=1, main=main, say=say,
+                         on_evaluated=table_writer(blocked, say)).run()  # fmt: skip
+    assert len(report["evaluated"]) == 4 and report["failed"] == []
+    assert sum(line.startswith("tiny: table not written: ") for line in lines) == 4
 
 
 def test_rows_chosen_on_the_command_line_run_alone_and_in_that_order(tmp_path, fake_main):
@@ -1021,6 +1066,7 @@ def test_the_papers_orderings_are_read_against_the_seed_spread(tmp_path):
 
 
 def test_figure_draws_a_spread_only_for_rows_with_two_seeds(tmp_path):
+    import matplotlib.colors
     from matplotlib.container import ErrorbarContainer
 
     from viewers.table_plot import table_figure
@@ -1039,3 +1085,72 @@ def test_figure_draws_a_spread_only_for_rows_with_two_seeds(tmp_path):
     assert (x0, x1) == (0, 0) and (low, high) == pytest.approx((56.25 - std, 56.25 + std))
     notes = [(t.get_position(), t.get_text()) for t in accuracy.texts]
     assert notes == [((1, 40.0), "n = 1")]
+    green = matplotlib.colors.to_rgba("tab:green")  # one reference: one line across the panel
+    (real,) = [x for x in accuracy.lines if matplotlib.colors.to_rgba(x.get_color()) == green]
+    assert list(real.get_ydata()) == [99.0, 99.0]
+
+
+GROUPS = TABLE.replace(
+    'name = "other"\nmodel = "action2motion"',
+    'name = "other"\nmodel = "action2motion"\npersons = 3\n\n'
+    '[[rows]]\nname = "third"\nmodel = "csgn"\npersons = 3\nrecognizer = "rec_3p.safetensors"',
+)
+
+
+def test_rows_of_other_person_counts_are_read_against_their_own_real_reference(tmp_path):
+    import matplotlib.colors
+
+    from viewers.table_plot import table_figure
+
+    config = load_table(write_table(tmp_path, GROUPS))
+
+    def report(real_fid: float) -> dict:
+        made = fake_report(0.5, 9.0)
+        made["real"]["fid_w"] = real_fid
+        return made
+
+    evaluations = {"small": {0: report(0.07), 1: report(0.07)},
+                   "other": {0: report(1.25), 1: report(1.75)}, "third": {0: report(3.0)}}  # fmt: skip
+    table = aggregate(config, evaluations)
+    labels = [r["label"] for r in table["references"]]
+    assert labels == ["Real (reference), 1P", "Real (reference), 3P, default",
+                      "Real (reference), 3P, rec_3p.safetensors"]  # fmt: skip
+    assert [r["rows"] for r in table["references"]] == [["small"], ["other"], ["third"]]
+    fids = [r["metrics"]["fid_w"] for r in table["references"]]
+    assert [f["mean"] for f in fids] == pytest.approx([0.07, 1.5, 3.0])  # never mixed
+    assert fids[1]["std"] == pytest.approx(np.std([1.25, 1.75], ddof=1))
+    text = table_markdown(table)
+    assert "data `synthetic`, 1 and 3 persons (per row)," in text
+    assert "| Real (reference), 3P, default | 2 | 99.00 ± 0.00 | 1.500 ± 0.354 |" in text
+    fid_panel = table_figure(table).axes[1]
+    green = matplotlib.colors.to_rgba("tab:green")
+    segments = [seg for c in fid_panel.collections
+                if tuple(c.get_color()[0]) == green for seg in c.get_segments()]  # fmt: skip
+    assert np.array(segments).reshape(-1, 4)[:, [0, 2, 1]] == pytest.approx(
+        np.array([[-0.45, 0.45, 0.07], [0.55, 1.45, 1.5], [1.55, 2.45, 3.0]])
+    )  # a dashed segment over each bar at its own reference, no line across the panel
+    assert not [x for x in fid_panel.lines if matplotlib.colors.to_rgba(x.get_color()) == green]
+
+
+def test_fid_panels_spanning_orders_of_magnitude_are_drawn_on_a_log_axis(tmp_path):
+    from viewers.table_plot import table_figure
+
+    config = load_table(write_table(tmp_path))
+
+    def panels(fids: dict[str, list[float]], real_fid: float) -> dict:
+        evaluations = {}
+        for name, values in fids.items():
+            evaluations[name] = {seed: fake_report(0.5, fid) for seed, fid in enumerate(values)}
+            for report in evaluations[name].values():
+                report["real"].update(fid_w=real_fid, fid_m=real_fid)
+        table = aggregate(config, evaluations)
+        return {m["key"]: ax for m, ax in zip(table["metrics"], table_figure(table).axes,
+                                                strict=False)}  # fmt: skip
+
+    near = panels({"small": [9.0], "other": [20.0]}, real_fid=1.0)  # 20× apart: linear
+    assert near["fid_w"].get_yscale() == "linear" and near["fid_w"].get_title() == "FID_w ↓"
+    far = panels({"small": [9.0, 11.0], "other": []}, real_fid=0.07)  # 157× apart: log
+    assert far["fid_w"].get_yscale() == "log" and far["fid_w"].get_title().endswith("(log scale)")
+    assert far["accuracy"].get_yscale() == far["diversity"].get_yscale() == "linear"
+    (note,) = [t for t in far["fid_w"].texts if t.get_text() == "not measured"]
+    assert note.get_position() == (1, 0.02)  # at the panel's foot, whatever the scale

@@ -72,9 +72,12 @@ def aggregate(
 ) -> dict:
     """The table as JSON: per row, each metric's mean / std / n over the finished seeds,
     the paper's numbers, what the finished runs cost (``costs``: `finished_costs`), and
-    the real reference row (over every finished report)."""
+    the real reference rows (``references``: one per number of persons and recogniser the
+    rows are evaluated with, over those rows' finished reports)."""
     costs = costs or {}
-    every = [r for row in config.rows for _, r in sorted(evaluations.get(row.name, {}).items())]
+    done_reports = {row.name: [r for _, r in sorted(evaluations.get(row.name, {}).items())]
+                    for row in config.rows}  # fmt: skip
+    every = [r for row in config.rows for r in done_reports[row.name]]
     metrics = [m for m in METRICS if not m.optional or any(
         m.read(r, "generated") is not None for r in every)]  # fmt: skip
     rows = []
@@ -104,7 +107,7 @@ def aggregate(
         "evaluation": asdict(config.evaluation),
         "paper_source": config.paper_source,
         "metrics": [{"key": m.key, "label": m.label} for m in metrics],
-        "real": {m.key: summarise(_metric_values(every, "real", m)) for m in metrics},
+        "references": _references(config, done_reports, metrics),
         "rows": rows,
     }
     table["recognizers"] = _recognizers_used(every)
@@ -112,6 +115,39 @@ def aggregate(
     table["cost"]["finished_runs"] = sum(len(r["seeds"]) for r in rows)
     table["orderings"] = orderings(table)
     return table
+
+
+def _references(config: TableConfig, reports: dict[str, list[dict]],
+                metrics: list[Metric]) -> list[dict]:  # fmt: skip
+    """The real reference of each group of rows evaluated alike (the same number of persons
+    and recogniser, so the same held-out windows and features), in table order: its label,
+    persons, recogniser, rows and each metric's summary over those rows' reports."""
+    groups: dict[tuple[int, str], list[str]] = {}
+    for row in config.rows:
+        groups.setdefault((config.persons_of(row), config.recognizer_of(row)), []).append(row.name)
+    persons_seen = [persons for persons, _ in groups]
+    references = []
+    for (persons, recognizer), names in groups.items():
+        label = "Real (reference)"
+        if len(groups) > 1:
+            label += f", {persons}P"
+            if persons_seen.count(persons) > 1:
+                label += f", {recognizer}"
+        mine = [r for name in names for r in reports[name]]
+        references.append({
+            "label": label,
+            "persons": persons,
+            "recognizer": recognizer,
+            "rows": names,
+            "metrics": {m.key: summarise(_metric_values(mine, "real", m)) for m in metrics},
+        })  # fmt: skip
+    return references
+
+
+def reference_of(table: dict, row_name: str) -> dict:
+    """The real reference (an entry of ``table["references"]``) that ``row_name`` is read
+    against."""
+    return next(ref for ref in table["references"] if row_name in ref["rows"])
 
 
 def _recognizers_used(reports: list[dict]) -> list[dict]:
@@ -227,6 +263,13 @@ def _orderings_markdown(table: dict) -> list[str]:
     return lines
 
 
+def _persons_text(table: dict) -> str:
+    counts = sorted({row["persons"] for row in table["rows"]}) or [table["persons"]]
+    if len(counts) == 1:
+        return f"{counts[0]} person(s)"
+    return ", ".join(map(str, counts[:-1])) + f" and {counts[-1]} persons (per row)"
+
+
 def table_markdown(table: dict) -> str:
     """The table JSON of `aggregate` as Markdown: ours (mean ± sample std over seeds, n)
     next to the paper's numbers."""
@@ -237,7 +280,7 @@ def table_markdown(table: dict) -> str:
     lines = [
         f"### {table['title']}",
         "",
-        f"`{table['config']}`: data `{table['data']}`, {table['persons']} person(s), "
+        f"`{table['config']}`: data `{table['data']}`, {_persons_text(table)}, "
         f"{table['iterations']:,} iterations per run, seeds {', '.join(map(str, table['seeds']))}; "
         "mean ± sample standard deviation over the finished seeds (n). "
         f"Paper's numbers: {table['paper_source'] or 'none given'}.",
@@ -245,14 +288,15 @@ def table_markdown(table: dict) -> str:
         "| " + " | ".join(header) + " |",
         "|---|" + "---:|" * (len(header) - 1),
     ]
-    real = table["real"]
-    n_real = max((s["n"] for s in real.values()), default=0)
-    cells = [_cell(real[m["key"]], digits[m["key"]]) for m in metrics]
-    lines.append(
-        "| Real (reference) | "
-        + " | ".join([str(n_real), *cells, *([""] * len(paper_keys))])
-        + " |"
-    )
+    for reference in table["references"]:
+        real = reference["metrics"]
+        n_real = max((s["n"] for s in real.values()), default=0)
+        cells = [_cell(real[m["key"]], digits[m["key"]]) for m in metrics]
+        lines.append(
+            f"| {reference['label']} | "
+            + " | ".join([str(n_real), *cells, *([""] * len(paper_keys))])
+            + " |"
+        )
     missing = []
     for row in table["rows"]:
         n = len(row["seeds"])
